@@ -1,0 +1,774 @@
+//! `wifiloc eval`: every fingerprint node of a test file as a query against its true position,
+//! for one method or all side by side (the paper's Table I).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use locate::geometry::Geometry as _;
+use locate::geometry::P2;
+use locate::knn::{KnnDb, KnnOptions};
+use locate::localize::{ApIndex, Fix, Localizer, Method, NoFix, Oracle, known_aps, survey_of};
+use locate::metrics::{ErrorStats, coverage95};
+use locate::radiomap::{RadioMap, RadioMapOptions, pose_window};
+use locate::site::{SiteIndex, WallSource};
+use locate::survey::Survey;
+use locate::window::WindowOptions;
+use osmag::{Map, MapOptions};
+use serde::Serialize;
+
+/// Which method `eval` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MethodArg {
+    /// Ours (default): radio map from the AP map + survey, finds floor and building itself.
+    Robust,
+    /// The paper's method as the authors' code implements it.
+    Paper,
+    /// Weighted centroid of the 4 strongest APs.
+    Centroid,
+    /// Weighted k-NN fingerprinting (needs --fingerprints or --survey).
+    Knn,
+    /// Every method (and the paper with and without hints) side by side.
+    All,
+}
+
+/// Options shared by `locate`, `eval` and `plot` to build the online solver.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SolverArgs {
+    /// osmAG map with the AP nodes (e.g. AP_MAP.osm).
+    #[arg(long)]
+    pub aps: PathBuf,
+    /// Survey osmAG file (e.g. wifi_data.osm) our method calibrates on and builds its radio
+    /// map from; without it our method uses a generic model (no per-AP offsets, no survey map).
+    #[arg(long)]
+    pub survey: Option<PathBuf>,
+    /// Override radio-map options as JSON, e.g. '{"kernel_m":3.0}' (see RadioMapOptions).
+    #[arg(long)]
+    pub radio_opts: Option<String>,
+}
+
+/// `wifiloc eval` arguments.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub solver: SolverArgs,
+    /// osmAG file whose fingerprint nodes are the test queries (true positions).
+    #[arg(long, required_unless_present_any = ["cv", "simulate"])]
+    pub test: Option<PathBuf>,
+    /// Blocked k-fold cross-validation of our method on the survey itself (tuning without
+    /// touching test data): the survey is cut into K consecutive blocks; each block is
+    /// located with a radio map built from the other blocks.
+    #[arg(long)]
+    pub cv: Option<usize>,
+    /// Simulated evaluation on the AP map's building: simulated APs, survey and test poses
+    /// (σ from --sim-sigma), our method vs the Cramér–Rao bound.
+    #[arg(long)]
+    pub simulate: bool,
+    /// Shadowing σ of the simulation, dB.
+    #[arg(long, default_value_t = 4.0)]
+    pub sim_sigma: f64,
+    /// Seed of the simulation.
+    #[arg(long, default_value_t = 7)]
+    pub sim_seed: u64,
+    /// Method to evaluate.
+    #[arg(long, value_enum, default_value_t = MethodArg::Robust)]
+    pub method: MethodArg,
+    /// Fingerprint database for `knn` (defaults to --survey).
+    #[arg(long)]
+    pub fingerprints: Option<PathBuf>,
+    /// Hand the paper's method the true floor (comparison only).
+    #[arg(long)]
+    pub oracle_floor: bool,
+    /// Hand the paper's method the building containing the true position (comparison only).
+    #[arg(long)]
+    pub oracle_building: bool,
+    /// k of the k-NN baseline.
+    #[arg(long, default_value_t = 5)]
+    pub knn_k: usize,
+    /// One JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write one JSON line per point (id, lat, lon, level, err_m, ...).
+    #[arg(long)]
+    pub fixes: Option<PathBuf>,
+    /// Evaluate only the test node with this id (debugging).
+    #[arg(long)]
+    pub only: Option<i64>,
+}
+
+/// Everything the online methods need, loaded once.
+pub struct Solver {
+    /// The AP map.
+    pub map: Map,
+    /// Site with the map's door-cut walls (our method, centroid).
+    pub site: SiteIndex,
+    /// Site with every area edge as a wall (the authors' geometry, for the paper's method).
+    pub paper_site: SiteIndex,
+    /// BSSID → AP index.
+    pub index: ApIndex,
+    /// Our radio map.
+    pub radio: RadioMap,
+    /// Survey poses in the AP map's frame (empty without --survey).
+    pub survey: Survey,
+}
+
+/// Loads an osmAG file with a readable error naming it.
+pub fn load_map(path: &Path) -> anyhow::Result<Map> {
+    Map::from_file(path, &MapOptions::default())
+        .with_context(|| format!("cannot load osmAG map {}", path.display()))
+}
+
+impl Solver {
+    /// Loads the AP map (and survey) and builds the sites and the radio map.
+    pub fn load(a: &SolverArgs) -> anyhow::Result<Solver> {
+        let map = load_map(&a.aps)?;
+        if map.access_points().is_empty() {
+            anyhow::bail!(
+                "{}: no AP nodes (osmAG:node:type=AP); expected an AP map such as AP_MAP.osm",
+                a.aps.display()
+            );
+        }
+        let site = SiteIndex::from_map(&map, WallSource::MapWalls);
+        let paper_site = SiteIndex::from_map(&map, WallSource::AreaEdges);
+        let index = ApIndex::new(known_aps(&map));
+        let survey = match &a.survey {
+            Some(p) => {
+                let s = load_map(p)?;
+                survey_of(&s, map.frame())
+            }
+            None => Survey::default(),
+        };
+        let opts = radio_opts(a)?;
+        let t = Instant::now();
+        let radio = RadioMap::build(&site, &index, &survey, opts);
+        tracing::info!(
+            cells = radio.cell_count(),
+            ms = t.elapsed().as_millis() as u64,
+            calibration = ?radio.calibration().model,
+            "radio map built"
+        );
+        for l in paper_site.levels() {
+            tracing::info!(level = l, outlines = ?paper_site.outline_info(l), walls = paper_site.wall_count(l), "building outlines");
+        }
+        Ok(Solver {
+            map,
+            site,
+            paper_site,
+            index,
+            radio,
+            survey,
+        })
+    }
+
+    /// A localizer over this solver (borrows it).
+    pub fn localizer(&self) -> Localizer<'_> {
+        Localizer::new(&self.site, self.index.clone(), self.radio.clone())
+            .with_paper_site(&self.paper_site)
+    }
+}
+
+/// One evaluated query.
+#[derive(Debug, Clone, Serialize)]
+pub struct PointResult {
+    /// Node id of the test point.
+    pub id: i64,
+    /// Estimated latitude.
+    pub lat: Option<f64>,
+    /// Estimated longitude.
+    pub lon: Option<f64>,
+    /// Estimated level.
+    pub level: Option<i32>,
+    /// 2D error, m (None for no-fix).
+    pub err_m: Option<f64>,
+    /// True level.
+    pub true_level: i32,
+    /// True position, local frame.
+    pub true_xy: P2,
+    /// Estimated position, local frame.
+    pub xy: Option<P2>,
+    /// Covariance of the fix.
+    pub cov: Option<[[f64; 2]; 2]>,
+    /// No-fix reason.
+    pub no_fix: Option<String>,
+    /// Solve time, µs.
+    pub solve_us: f64,
+}
+
+/// Summary of one method.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Method label.
+    pub method: String,
+    /// Points with a fix.
+    pub n: usize,
+    /// Mean error, m.
+    pub mean_m: f64,
+    /// Std of the error, m.
+    pub std_m: f64,
+    /// RMSE, m.
+    pub rmse_m: f64,
+    /// 95th percentile, m.
+    pub p95_m: f64,
+    /// Maximum, m.
+    pub max_m: f64,
+    /// Fraction of fixes on the true level.
+    pub floor_accuracy: f64,
+    /// Points without a fix.
+    pub no_fix: usize,
+    /// Median solve time, µs.
+    pub median_solve_us: f64,
+    /// Fraction of true positions inside the fix's 95 % ellipse.
+    pub coverage95: f64,
+}
+
+fn summarize(method: &str, res: &[PointResult]) -> Summary {
+    let errs: Vec<f64> = res.iter().filter_map(|r| r.err_m).collect();
+    let s = ErrorStats::of(&errs);
+    let fixed: Vec<&PointResult> = res.iter().filter(|r| r.err_m.is_some()).collect();
+    let floor_ok = fixed
+        .iter()
+        .filter(|r| r.level == Some(r.true_level))
+        .count();
+    let mut t: Vec<f64> = res.iter().map(|r| r.solve_us).collect();
+    t.sort_by(f64::total_cmp);
+    let cov_pairs: Vec<(P2, [[f64; 2]; 2])> = fixed
+        .iter()
+        .filter_map(|r| {
+            let xy = r.xy?;
+            Some(([xy[0] - r.true_xy[0], xy[1] - r.true_xy[1]], r.cov?))
+        })
+        .collect();
+    Summary {
+        method: method.into(),
+        n: s.n,
+        mean_m: s.mean,
+        std_m: s.std,
+        rmse_m: s.rmse,
+        p95_m: s.p95,
+        max_m: s.max,
+        floor_accuracy: if fixed.is_empty() {
+            0.0
+        } else {
+            floor_ok as f64 / fixed.len() as f64
+        },
+        no_fix: res.len() - fixed.len(),
+        median_solve_us: if t.is_empty() {
+            0.0
+        } else {
+            locate::metrics::percentile_sorted(&t, 50.0)
+        },
+        coverage95: coverage95(&cov_pairs),
+    }
+}
+
+/// Runs one method over the test points.
+fn run_method(
+    solver: &Solver,
+    loc: &Localizer<'_>,
+    knn: Option<&KnnDb>,
+    test: &Survey,
+    method: MethodArg,
+    oracle_floor: bool,
+    oracle_building: bool,
+) -> anyhow::Result<Vec<PointResult>> {
+    let wopts = WindowOptions::default();
+    let mut out = Vec::with_capacity(test.poses.len());
+    for pose in &test.poses {
+        let w = pose_window(&pose.readings, &wopts);
+        let oracle = Oracle {
+            level: oracle_floor.then_some(pose.level),
+            building_of: oracle_building.then_some(pose.xy),
+        };
+        let t = Instant::now();
+        let fix: Result<Fix, NoFix> = match method {
+            MethodArg::Robust => loc.solve(&w),
+            MethodArg::Paper => loc.solve_with(Method::Paper, &w, &oracle),
+            MethodArg::Centroid => loc.solve_with(Method::Centroid, &w, &oracle),
+            MethodArg::Knn => {
+                let db = knn.context("knn needs --fingerprints DB (or --survey)")?;
+                match db.locate(&w) {
+                    Some(k) => Ok(Fix {
+                        method: "knn".into(),
+                        xy: k.xy,
+                        lat_lon: solver.site.wgs84(k.xy),
+                        level: k.level,
+                        floor_confidence: k.level_share,
+                        area: solver.site.area_name(k.level, k.xy).map(str::to_owned),
+                        cov: k.cov,
+                        aps_used: Vec::new(),
+                        residual_db: 0.0,
+                        counts: Default::default(),
+                    }),
+                    None => Err(NoFix {
+                        reason: locate::localize::NoFixReason::OnlyUnknown {
+                            heard: w.bss.len() as u32,
+                        },
+                        counts: Default::default(),
+                    }),
+                }
+            }
+            MethodArg::All => unreachable_all()?,
+        };
+        let solve_us = t.elapsed().as_secs_f64() * 1e6;
+        out.push(match fix {
+            Ok(f) => {
+                let e = ((f.xy[0] - pose.xy[0]).powi(2) + (f.xy[1] - pose.xy[1]).powi(2)).sqrt();
+                PointResult {
+                    id: pose.id,
+                    lat: f.lat_lon.map(|x| x.0),
+                    lon: f.lat_lon.map(|x| x.1),
+                    level: Some(f.level),
+                    err_m: Some(e),
+                    true_level: pose.level,
+                    true_xy: pose.xy,
+                    xy: Some(f.xy),
+                    cov: Some(f.cov),
+                    no_fix: None,
+                    solve_us,
+                }
+            }
+            Err(nf) => PointResult {
+                id: pose.id,
+                lat: None,
+                lon: None,
+                level: None,
+                err_m: None,
+                true_level: pose.level,
+                true_xy: pose.xy,
+                xy: None,
+                cov: None,
+                no_fix: Some(nf.reason.to_string()),
+                solve_us,
+            },
+        });
+    }
+    Ok(out)
+}
+
+fn unreachable_all() -> anyhow::Result<Result<Fix, NoFix>> {
+    anyhow::bail!("internal: 'all' is expanded before running")
+}
+
+fn print_table(rows: &[Summary]) {
+    println!(
+        "{:<28} {:>4} {:>9} {:>8} {:>8} {:>8} {:>8} {:>7} {:>6} {:>7} {:>9}",
+        "method",
+        "n",
+        "mean (m)",
+        "std (m)",
+        "RMSE",
+        "p95",
+        "max",
+        "floor",
+        "nofix",
+        "cov95",
+        "solve µs"
+    );
+    for s in rows {
+        println!(
+            "{:<28} {:>4} {:>9.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>6.1}% {:>6} {:>6.0}% {:>9.1}",
+            s.method,
+            s.n,
+            s.mean_m,
+            s.std_m,
+            s.rmse_m,
+            s.p95_m,
+            s.max_m,
+            100.0 * s.floor_accuracy,
+            s.no_fix,
+            100.0 * s.coverage95,
+            s.median_solve_us
+        );
+    }
+}
+
+/// Writes JSON lines atomically (temp file + rename).
+pub fn write_jsonl<T: Serialize>(path: &Path, rows: &[T]) -> anyhow::Result<()> {
+    let mut buf = Vec::new();
+    for r in rows {
+        serde_json::to_writer(&mut buf, r)?;
+        buf.push(b'\n');
+    }
+    write_atomic(path, &buf)
+}
+
+/// Writes bytes atomically next to `path`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .with_context(|| format!("{}: not a file path", path.display()))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let res = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res.with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn radio_opts(a: &SolverArgs) -> anyhow::Result<RadioMapOptions> {
+    let mut opts = RadioMapOptions::default();
+    if let Some(j) = &a.radio_opts {
+        let mut v = serde_json::to_value(opts)?;
+        let o: serde_json::Value = serde_json::from_str(j)
+            .with_context(|| format!("--radio-opts: not a JSON object: {j}"))?;
+        let (Some(dst), Some(src)) = (v.as_object_mut(), o.as_object()) else {
+            anyhow::bail!("--radio-opts: expected a JSON object like '{{\"kernel_m\":3.0}}'");
+        };
+        for (k, val) in src {
+            if !dst.contains_key(k) {
+                anyhow::bail!("--radio-opts: unknown option {k:?}");
+            }
+            dst.insert(k.clone(), val.clone());
+        }
+        opts = serde_json::from_value(v).context("--radio-opts: bad value")?;
+    }
+    Ok(opts)
+}
+
+fn locate_all(
+    site: &SiteIndex,
+    index: &ApIndex,
+    radio: &RadioMap,
+    queries: &Survey,
+) -> Vec<PointResult> {
+    let wopts = WindowOptions::default();
+    queries
+        .poses
+        .iter()
+        .map(|pose| {
+            let w = pose_window(&pose.readings, &wopts);
+            let t = Instant::now();
+            let fix = radio.solve(site, index, &w);
+            let solve_us = t.elapsed().as_secs_f64() * 1e6;
+            point_result(pose, fix, solve_us)
+        })
+        .collect()
+}
+
+fn point_result(
+    pose: &locate::survey::Pose,
+    fix: Result<Fix, NoFix>,
+    solve_us: f64,
+) -> PointResult {
+    match fix {
+        Ok(f) => PointResult {
+            id: pose.id,
+            lat: f.lat_lon.map(|x| x.0),
+            lon: f.lat_lon.map(|x| x.1),
+            level: Some(f.level),
+            err_m: Some(((f.xy[0] - pose.xy[0]).powi(2) + (f.xy[1] - pose.xy[1]).powi(2)).sqrt()),
+            true_level: pose.level,
+            true_xy: pose.xy,
+            xy: Some(f.xy),
+            cov: Some(f.cov),
+            no_fix: None,
+            solve_us,
+        },
+        Err(nf) => PointResult {
+            id: pose.id,
+            lat: None,
+            lon: None,
+            level: None,
+            err_m: None,
+            true_level: pose.level,
+            true_xy: pose.xy,
+            xy: None,
+            cov: None,
+            no_fix: Some(nf.reason.to_string()),
+            solve_us,
+        },
+    }
+}
+
+fn run_cv(solver: &Solver, k: usize, a: &EvalArgs) -> anyhow::Result<ExitCode> {
+    let opts = radio_opts(&a.solver)?;
+    let n = solver.survey.poses.len();
+    if n == 0 || k < 2 {
+        anyhow::bail!("--cv needs --survey with poses and K ≥ 2");
+    }
+    let mut all = Vec::new();
+    for f in 0..k {
+        let (lo, hi) = (f * n / k, (f + 1) * n / k);
+        let train = Survey {
+            poses: solver.survey.poses[..lo]
+                .iter()
+                .chain(&solver.survey.poses[hi..])
+                .cloned()
+                .collect(),
+        };
+        let test = Survey {
+            poses: solver.survey.poses[lo..hi].to_vec(),
+        };
+        let radio = RadioMap::build(&solver.site, &solver.index, &train, opts);
+        all.extend(locate_all(&solver.site, &solver.index, &radio, &test));
+    }
+    let s = summarize(&format!("robust, {k}-fold survey CV"), &all);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        print_table(&[s]);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_sim(solver: &Solver, a: &EvalArgs) -> anyhow::Result<ExitCode> {
+    use locate::model::{PathLoss, SignalModel};
+    use locate::sim::{SimOptions, place_aps, plan_from_map, simulate};
+    let plan = plan_from_map(&solver.map);
+    let truth = PathLoss {
+        rssi0: -38.0,
+        n: 1.9,
+        wall_db: 6.0,
+        floor_db: 20.0,
+        max_walls: None,
+        sigma_db: a.sim_sigma,
+    };
+    let model = SignalModel::single(truth);
+    let sim_aps = place_aps(&plan, solver.index.aps().len(), 5, 3.0, a.sim_seed);
+    let known: Vec<locate::survey::KnownAp> = sim_aps
+        .iter()
+        .enumerate()
+        .map(|(i, ap)| ap.known(i as i64 + 1))
+        .collect();
+    let index = ApIndex::new(known);
+    let base = SimOptions {
+        sigma_db: a.sim_sigma,
+        ..SimOptions::default()
+    };
+    let survey = simulate(
+        &plan,
+        &solver.site,
+        &sim_aps,
+        &model,
+        &SimOptions {
+            seed: a.sim_seed,
+            ..base
+        },
+    );
+    let mut test = simulate(
+        &plan,
+        &solver.site,
+        &sim_aps,
+        &model,
+        &SimOptions {
+            seed: a.sim_seed + 1000,
+            poses: 300,
+            ..base
+        },
+    );
+    for (i, p) in test.poses.iter_mut().enumerate() {
+        p.id = i as i64;
+    }
+    let opts = radio_opts(&a.solver)?;
+    let radio = RadioMap::build(&solver.site, &index, &survey, opts);
+    let res = locate_all(&solver.site, &index, &radio, &test);
+    // Cramér–Rao bound for the same geometry: the APs each fix used, the true model.
+    let mut crb = Vec::new();
+    let wopts = WindowOptions::default();
+    let mut obs = Vec::new();
+    for pose in &test.poses {
+        let w = pose_window(&pose.readings, &wopts);
+        index.observe(&w, opts.band, &mut obs);
+        let aps3: Vec<[f64; 3]> = obs
+            .iter()
+            .map(|o| {
+                let ap = &index.aps()[o.ap];
+                [ap.xy[0], ap.xy[1], solver.site.level_z(ap.level)]
+            })
+            .collect();
+        if let Some(c) = locate::metrics::crb_trace(
+            pose.xy,
+            solver.site.level_z(pose.level),
+            &aps3,
+            truth.n,
+            a.sim_sigma,
+        ) {
+            crb.push(c);
+        }
+    }
+    let crb_rmse = (crb.iter().sum::<f64>() / crb.len().max(1) as f64).sqrt();
+    let s = summarize(&format!("robust, simulated σ={} dB", a.sim_sigma), &res);
+    let c = summarize("centroid, simulated", &{
+        let loc = Localizer::new(&solver.site, index.clone(), radio.clone());
+        test.poses
+            .iter()
+            .map(|pose| {
+                let w = pose_window(&pose.readings, &wopts);
+                let t = Instant::now();
+                let f = loc.solve_with(Method::Centroid, &w, &Oracle::default());
+                point_result(pose, f, t.elapsed().as_secs_f64() * 1e6)
+            })
+            .collect::<Vec<_>>()
+    });
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "robust": s, "centroid": c, "crb_rmse_m": crb_rmse,
+                "rmse_over_crb": s.rmse_m / crb_rmse,
+                "calibration": radio.calibration().model,
+            }))?
+        );
+    } else {
+        println!(
+            "simulation: {} APs, {} survey poses, {} test poses, σ = {} dB; fitted {:?}",
+            index.aps().len(),
+            survey.poses.len(),
+            test.poses.len(),
+            a.sim_sigma,
+            radio.calibration().model
+        );
+        print_table(&[s.clone(), c]);
+        println!(
+            "Cramér–Rao bound (RMSE, same geometry and APs): {:.2} m; ours RMSE / CRB = {:.2}",
+            crb_rmse,
+            s.rmse_m / crb_rmse
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs `wifiloc eval`.
+pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
+    let solver = Solver::load(&a.solver)?;
+    if let Some(k) = a.cv {
+        return run_cv(&solver, k, &a);
+    }
+    if a.simulate {
+        return run_sim(&solver, &a);
+    }
+    let test_path = a.test.clone().context("--test FILE is required")?;
+    let test_map = load_map(&test_path)?;
+    let mut test = survey_of(&test_map, solver.map.frame());
+    if let Some(id) = a.only {
+        test.poses.retain(|p| p.id == id);
+    }
+    if test.poses.is_empty() {
+        anyhow::bail!(
+            "{}: no fingerprint nodes (osmAG:node:type=fingerprint) to evaluate",
+            test_path.display()
+        );
+    }
+    let knn_db = match (&a.fingerprints, a.method) {
+        (Some(p), _) => {
+            let m = load_map(p)?;
+            Some(KnnDb::build(
+                &survey_of(&m, solver.map.frame()),
+                KnnOptions {
+                    k: a.knn_k,
+                    ..KnnOptions::default()
+                },
+            ))
+        }
+        (None, MethodArg::Knn | MethodArg::All) if !solver.survey.poses.is_empty() => {
+            Some(KnnDb::build(
+                &solver.survey,
+                KnnOptions {
+                    k: a.knn_k,
+                    ..KnnOptions::default()
+                },
+            ))
+        }
+        _ => None,
+    };
+    let loc = solver.localizer();
+    let runs: Vec<(String, MethodArg, bool, bool)> = if a.method == MethodArg::All {
+        let mut v = vec![
+            (
+                "paper (oracle floor+building)".to_string(),
+                MethodArg::Paper,
+                true,
+                true,
+            ),
+            (
+                "paper (no hints)".to_string(),
+                MethodArg::Paper,
+                false,
+                false,
+            ),
+            (
+                "centroid (k=4)".to_string(),
+                MethodArg::Centroid,
+                false,
+                false,
+            ),
+        ];
+        if knn_db.is_some() {
+            v.push((format!("knn (k={})", a.knn_k), MethodArg::Knn, false, false));
+        }
+        v.push(("robust (ours)".to_string(), MethodArg::Robust, false, false));
+        v
+    } else {
+        let label = match a.method {
+            MethodArg::Paper => match (a.oracle_floor, a.oracle_building) {
+                (true, true) => "paper (oracle floor+building)",
+                (true, false) => "paper (oracle floor)",
+                (false, true) => "paper (oracle building)",
+                (false, false) => "paper (no hints)",
+            },
+            MethodArg::Centroid => "centroid (k=4)",
+            MethodArg::Knn => "knn",
+            _ => "robust (ours)",
+        };
+        vec![(
+            label.to_string(),
+            a.method,
+            a.oracle_floor,
+            a.oracle_building,
+        )]
+    };
+    let mut summaries = Vec::new();
+    let mut last = Vec::new();
+    for (label, m, of, ob) in &runs {
+        let res = run_method(&solver, &loc, knn_db.as_ref(), &test, *m, *of, *ob)?;
+        summaries.push(summarize(label, &res));
+        last = res;
+    }
+    if let Some(p) = &a.fixes {
+        write_jsonl(p, &last)?;
+    }
+    if a.json {
+        if summaries.len() == 1 {
+            println!("{}", serde_json::to_string_pretty(&summaries[0])?);
+        } else {
+            println!("{}", serde_json::to_string_pretty(&summaries)?);
+        }
+    } else {
+        println!(
+            "{} test points from {} against {} ({} APs){}",
+            test.poses.len(),
+            test_path.display(),
+            a.solver.aps.display(),
+            solver.index.aps().len(),
+            match &a.solver.survey {
+                Some(s) => format!(", survey {}", s.display()),
+                None => String::new(),
+            }
+        );
+        if let Some(db) = &knn_db {
+            println!(
+                "knn database: {} fingerprints × {} BSSIDs",
+                db.len(),
+                db.columns()
+            );
+        }
+        print_table(&summaries);
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,528 @@
+//! `wifiloc map-aps`: place every AP heard in a survey and write them into the map.
+
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use locate::apeval::{ErrorStats, ap_errors};
+use locate::apmap::{
+    ApEstimate, MapApsOptions, Mapping, Method, Skipped, estimate_group, group_bssids,
+};
+use locate::calibrate::{Calibration, CalibrationOptions, calibrate};
+use locate::geometry::MapGeometry;
+use locate::hygiene::{HygieneOptions, HygieneReport, clean};
+use locate::model::SignalModel;
+use locate::selfcal::{SelfCalOptions, self_calibrate};
+use locate::survey::{KnownAp, Survey, known_aps_from_map, survey_from_map};
+use osmag::{MacAddr, Map, MapOptions, NewAccessPoint};
+use serde::Serialize;
+
+/// Estimator choice on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodArg {
+    /// The paper: eq. 6–7 then fixed iterations of eq. 8.
+    Paper,
+    /// Ours: robust RSSI-domain fit (default).
+    Robust,
+    /// Eq. 6–7 only (geometry-unaware baseline).
+    Trilateration,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Method {
+        match m {
+            MethodArg::Paper => Method::Paper,
+            MethodArg::Robust => Method::Robust,
+            MethodArg::Trilateration => Method::Trilateration,
+        }
+    }
+}
+
+/// Arguments of `wifiloc map-aps`.
+#[derive(Debug, clap::Args)]
+pub struct MapApsArgs {
+    /// The survey: an osmAG map with fingerprint nodes (robot poses with RSSI).
+    #[arg(long)]
+    pub survey: PathBuf,
+    /// Where to write the map with the estimated AP nodes (written atomically).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Estimator.
+    #[arg(long, value_enum, default_value = "robust")]
+    pub method: MethodArg,
+    /// Signal-model parameters (TOML, as `wifiloc calibrate --save` writes them); otherwise
+    /// calibrated from the survey's learn APs, or self-calibrated when it has none.
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// APs heard at fewer poses are skipped.
+    #[arg(long, default_value_t = 4)]
+    pub min_poses: usize,
+    /// Floor height, m.
+    #[arg(long, default_value_t = 3.2)]
+    pub floor_height: f64,
+    /// An osmAG file with the true AP positions: prints the AP error of the estimates.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// One JSON object on stdout instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The survey as loaded and cleaned, shared by `calibrate` and `map-aps`.
+pub struct LoadedSurvey {
+    pub map: Map,
+    pub survey: Survey,
+    pub hygiene: HygieneReport,
+    pub learn: Vec<KnownAp>,
+}
+
+/// Loads a survey file and applies the hygiene rules; refuses files with nothing to work on.
+pub fn load_survey(path: &Path, floor_height: f64) -> anyhow::Result<LoadedSurvey> {
+    let map = Map::from_file(
+        path,
+        &MapOptions {
+            floor_height_m: floor_height,
+        },
+    )
+    .with_context(|| format!("cannot load survey {}", path.display()))?;
+    if !map.warnings().is_empty() {
+        tracing::info!(
+            "{}: {} map warnings (see `wifiloc map info`)",
+            path.display(),
+            map.warnings().len()
+        );
+    }
+    for w in map.warnings() {
+        tracing::debug!("{}: {w:?}", path.display());
+    }
+    if map.areas().is_empty() {
+        bail!(
+            "{}: the map has no areas (ways tagged osmAG:type=area), so there is no building to \
+             place APs in",
+            path.display()
+        );
+    }
+    if map.walls().is_empty() {
+        tracing::warn!(
+            "{}: the map has no walls; every link counts as line-of-sight and wall attenuation \
+             cannot be fitted",
+            path.display()
+        );
+    }
+    let raw = survey_from_map(&map);
+    if raw.poses.is_empty() {
+        bail!(
+            "{}: the survey has no fingerprint nodes (osmAG:node:type=fingerprint with \
+             osmAG:WiFi:BSSID:k / osmAG:WiFi:RSSI:k tags), so there is nothing to calibrate or \
+             map from",
+            path.display()
+        );
+    }
+    let (survey, hygiene) = clean(&raw, &HygieneOptions::default());
+    if hygiene.readings_out == 0 {
+        bail!(
+            "{}: all {} readings were rejected by the hygiene rules",
+            path.display(),
+            hygiene.readings_in
+        );
+    }
+    let learn: Vec<KnownAp> = known_aps_from_map(&map)
+        .into_iter()
+        .filter(|a| a.learn)
+        .collect();
+    Ok(LoadedSurvey {
+        map,
+        survey,
+        hygiene,
+        learn,
+    })
+}
+
+/// Where the model came from, for the summary.
+#[derive(Debug, Clone, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelSource {
+    /// `--params FILE`.
+    File(String),
+    /// Calibrated from learn APs.
+    Calibrated,
+    /// Self-calibrated (no learn APs).
+    SelfCalibrated,
+}
+
+/// Reads `--params`, or calibrates from learn APs, or self-calibrates.
+pub fn obtain_model(
+    s: &LoadedSurvey,
+    params: Option<&Path>,
+    floor_height: f64,
+) -> anyhow::Result<(SignalModel, Option<Calibration>, ModelSource)> {
+    let geom = MapGeometry(&s.map);
+    if let Some(p) = params {
+        let text = std::fs::read_to_string(p)
+            .with_context(|| format!("cannot read parameters {}", p.display()))?;
+        let m: SignalModel = toml::from_str(&text).with_context(|| {
+            format!(
+                "{}: not a signal model (expected TOML with [default] rssi0, n, wall_db)",
+                p.display()
+            )
+        })?;
+        return Ok((m, None, ModelSource::File(p.display().to_string())));
+    }
+    let copts = CalibrationOptions {
+        floor_height_m: floor_height,
+        ..CalibrationOptions::default()
+    };
+    if !s.learn.is_empty() {
+        let cal = calibrate(&s.survey, &s.learn, &geom, &copts)
+            .context("calibration from the learn APs failed")?;
+        return Ok((cal.model.clone(), Some(cal), ModelSource::Calibrated));
+    }
+    tracing::info!("no learn APs in the survey: self-calibrating");
+    let mut start = SignalModel::paper();
+    start.floor_height_m = floor_height;
+    let sc = self_calibrate(
+        &s.survey,
+        &geom,
+        &start,
+        &SelfCalOptions {
+            calibration: copts,
+            ..SelfCalOptions::default()
+        },
+    )
+    .context("self-calibration failed")?;
+    Ok((
+        sc.calibration.model.clone(),
+        Some(sc.calibration),
+        ModelSource::SelfCalibrated,
+    ))
+}
+
+#[derive(Serialize)]
+struct PlacedJson {
+    bssids: Vec<String>,
+    lat: f64,
+    lon: f64,
+    level: i32,
+    sigma_m: Option<f64>,
+    poses: usize,
+    residual_db: f64,
+}
+
+#[derive(Serialize)]
+struct SkippedJson {
+    bssids: Vec<String>,
+    reason: String,
+}
+
+#[derive(Serialize)]
+struct Summary<'a> {
+    survey: String,
+    out: String,
+    method: &'static str,
+    model_source: ModelSource,
+    model: &'a SignalModel,
+    calibration: Option<&'a Calibration>,
+    hygiene: HygieneReport,
+    placed: Vec<PlacedJson>,
+    skipped: Vec<SkippedJson>,
+    skipped_by_reason: BTreeMap<String, usize>,
+    seconds: f64,
+    truth_error_m: Option<ErrorStats>,
+}
+
+fn reason_kind(s: &Skipped) -> String {
+    match s.reason {
+        locate::apmap::SkipReason::TooFewPoses { .. } => "too few poses".into(),
+        locate::apmap::SkipReason::NoLevel { .. } => "no such level".into(),
+        locate::apmap::SkipReason::NoSolution => "no solution".into(),
+    }
+}
+
+/// Maps all groups, on `jobs` threads, with a progress bar when stderr is a terminal.
+fn run_mapping(
+    s: &LoadedSurvey,
+    model: &SignalModel,
+    opts: &MapApsOptions,
+    jobs: usize,
+    bar: bool,
+) -> Mapping {
+    let geom = MapGeometry(&s.map);
+    let declared: Vec<Vec<MacAddr>> = known_aps_from_map(&s.map)
+        .iter()
+        .map(|a| a.bssids.iter().map(|b| b.0).collect())
+        .collect();
+    let exclude: Vec<MacAddr> = s
+        .learn
+        .iter()
+        .flat_map(|a| a.bssids.iter().map(|b| b.0))
+        .collect();
+    let groups = group_bssids(&s.survey, &declared, &exclude, &opts.grouping);
+    let pb = if bar {
+        let pb = indicatif::ProgressBar::new(groups.len() as u64);
+        if let Ok(style) =
+            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} APs ({eta})")
+        {
+            pb.set_style(style);
+        }
+        pb.set_message("placing");
+        Some(pb)
+    } else {
+        None
+    };
+    let jobs = jobs.clamp(1, groups.len().max(1));
+    let chunk = groups.len().div_ceil(jobs).max(1);
+    let results: Vec<Vec<Result<ApEstimate, Skipped>>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = groups
+            .chunks(chunk)
+            .map(|part| {
+                let pb = pb.clone();
+                let geom = &geom;
+                sc.spawn(move || {
+                    part.iter()
+                        .map(|g| {
+                            let r =
+                                estimate_group(&s.survey, g, model, geom, opts).map_err(|reason| {
+                                    Skipped {
+                                        group: g.clone(),
+                                        reason,
+                                    }
+                                });
+                            if let Some(pb) = &pb {
+                                pb.inc(1);
+                            }
+                            r
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    if let Some(pb) = pb {
+        pb.finish_and_clear();
+    }
+    let mut m = Mapping::default();
+    for r in results.into_iter().flatten() {
+        match r {
+            Ok(e) => m.placed.push(e),
+            Err(s) => m.skipped.push(s),
+        }
+    }
+    m
+}
+
+fn ap_tags(e: &ApEstimate, model: &SignalModel) -> Vec<(String, String)> {
+    let p = model.for_band(e.group.bssids.first().and_then(|b| b.1));
+    let mut t = vec![
+        ("wifiloc:method".to_string(), e.method.name().to_string()),
+        ("wifiloc:poses".to_string(), e.poses.to_string()),
+        (
+            "wifiloc:residual_db".to_string(),
+            format!("{:.2}", e.residual_db),
+        ),
+        ("wifiloc:model:rssi0".to_string(), format!("{:.3}", p.rssi0)),
+        ("wifiloc:model:n".to_string(), format!("{:.4}", p.n)),
+        (
+            "wifiloc:model:wall_db".to_string(),
+            format!("{:.3}", p.wall_db),
+        ),
+        (
+            "wifiloc:model:floor_db".to_string(),
+            format!("{:.3}", p.floor_db),
+        ),
+    ];
+    if let Some([xx, xy, yy]) = e.cov {
+        t.push((
+            "wifiloc:cov_m2".to_string(),
+            format!("{xx:.4} {xy:.4} {yy:.4}"),
+        ));
+    }
+    if let Some(s) = e.sigma_m() {
+        t.push(("wifiloc:sigma_m".to_string(), format!("{s:.2}")));
+    }
+    if !e.offsets_db.is_empty() {
+        let o: Vec<String> = e.offsets_db.iter().map(|v| format!("{v:.2}")).collect();
+        t.push(("wifiloc:tx_offset_db".to_string(), o.join(" ")));
+    }
+    t
+}
+
+/// Runs `wifiloc map-aps`.
+pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
+    let t0 = Instant::now();
+    let s = load_survey(&a.survey, a.floor_height)?;
+    let (model, cal, source) = obtain_model(&s, a.params.as_deref(), a.floor_height)?;
+    let opts = MapApsOptions {
+        method: a.method.into(),
+        min_poses: a.min_poses,
+        ..MapApsOptions::default()
+    };
+    let jobs = a.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let bar = !a.json && std::io::stderr().is_terminal();
+    let mut mapping = run_mapping(&s, &model, &opts, jobs, bar);
+    mapping
+        .placed
+        .sort_by(|x, y| x.group.bssids.cmp(&y.group.bssids));
+    if mapping.placed.is_empty() {
+        bail!(
+            "{}: no AP could be placed ({} skipped: {}); nothing written to {}",
+            a.survey.display(),
+            mapping.skipped.len(),
+            mapping
+                .skipped
+                .first()
+                .map(|s| s.reason.to_string())
+                .unwrap_or_else(|| "no BSSID heard apart from the learn APs".into()),
+            a.out.display()
+        );
+    }
+    let frame = s.map.frame();
+    let new: Vec<NewAccessPoint> = mapping
+        .placed
+        .iter()
+        .map(|e| {
+            let (lat, lon) = frame.to_wgs84(e.xy);
+            NewAccessPoint {
+                lat,
+                lon,
+                level: e.level,
+                bssids: e.group.bssids.clone(),
+                name: None,
+                extra_tags: ap_tags(e, &model),
+            }
+        })
+        .collect();
+    let out_map = s
+        .map
+        .with_access_points(&new, true)
+        .with_context(|| format!("cannot add the APs to {}", a.survey.display()))?;
+    out_map
+        .write_atomic(&a.out)
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    let truth_error = match &a.truth {
+        Some(p) => {
+            let tm = Map::from_file(
+                p,
+                &MapOptions {
+                    floor_height_m: a.floor_height,
+                },
+            )
+            .with_context(|| format!("cannot load truth {}", p.display()))?;
+            // Truth positions in the survey's frame.
+            let truth: Vec<KnownAp> = known_aps_from_map(&tm)
+                .into_iter()
+                .map(|mut k| {
+                    if let Some(ap) = tm.access_points().iter().find(|x| x.node_id == k.id) {
+                        k.xy = s.map.frame().to_local(ap.lat, ap.lon);
+                    }
+                    k
+                })
+                .collect();
+            let errs = ap_errors(&mapping.placed, &truth, &MapGeometry(&s.map));
+            Some(ErrorStats::of(&errs))
+        }
+        None => None,
+    };
+    let mut by_reason: BTreeMap<String, usize> = BTreeMap::new();
+    for sk in &mapping.skipped {
+        *by_reason.entry(reason_kind(sk)).or_default() += 1;
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    if a.json {
+        let summary = Summary {
+            survey: a.survey.display().to_string(),
+            out: a.out.display().to_string(),
+            method: Method::from(a.method).name(),
+            model_source: source,
+            model: &model,
+            calibration: cal.as_ref(),
+            hygiene: s.hygiene,
+            placed: mapping
+                .placed
+                .iter()
+                .zip(&new)
+                .map(|(e, n)| PlacedJson {
+                    bssids: e.group.bssids.iter().map(|b| b.0.to_string()).collect(),
+                    lat: n.lat,
+                    lon: n.lon,
+                    level: e.level,
+                    sigma_m: e.sigma_m(),
+                    poses: e.poses,
+                    residual_db: e.residual_db,
+                })
+                .collect(),
+            skipped: mapping
+                .skipped
+                .iter()
+                .map(|sk| SkippedJson {
+                    bssids: sk.group.bssids.iter().map(|b| b.0.to_string()).collect(),
+                    reason: sk.reason.to_string(),
+                })
+                .collect(),
+            skipped_by_reason: by_reason,
+            seconds: secs,
+            truth_error_m: truth_error,
+        };
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        let d = &model.default;
+        println!(
+            "model ({}): RSSI0 {:.2} dBm, n {:.3}, wall {:.2} dB, floor {:.2} dB, σ {:.2} dB",
+            match &source {
+                ModelSource::File(f) => format!("from {f}"),
+                ModelSource::Calibrated => format!("calibrated on {} learn APs", s.learn.len()),
+                ModelSource::SelfCalibrated => "self-calibrated".into(),
+            },
+            d.rssi0,
+            d.n,
+            d.wall_db,
+            d.floor_db,
+            d.sigma_db
+        );
+        println!(
+            "hygiene: {} of {} readings removed ({} too strong, {} below noise floor, {} \
+             contaminated averages, {} duplicates merged)",
+            s.hygiene.removed(),
+            s.hygiene.readings_in,
+            s.hygiene.too_strong,
+            s.hygiene.below_noise_floor,
+            s.hygiene.contaminated_average,
+            s.hygiene.duplicates_merged
+        );
+        println!(
+            "placed {} APs ({} BSSIDs) with method {}; skipped {}",
+            mapping.placed.len(),
+            mapping
+                .placed
+                .iter()
+                .map(|e| e.group.bssids.len())
+                .sum::<usize>(),
+            Method::from(a.method).name(),
+            mapping.skipped.len()
+        );
+        for (r, n) in &by_reason {
+            println!("  skipped ({r}): {n}");
+        }
+        if let Some(t) = truth_error {
+            println!(
+                "AP error vs truth: n {} mean {:.2} m, std {:.2}, p95 {:.2}, max {:.2}",
+                t.n, t.mean, t.std, t.p95, t.max
+            );
+        }
+        println!("wrote {} in {:.2} s", a.out.display(), secs);
+    }
+    Ok(ExitCode::SUCCESS)
+}

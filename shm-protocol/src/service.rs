@@ -1,0 +1,637 @@
+//! Service names, QoS and the open/create helpers that make the daemon and every subscriber
+//! agree on one service configuration.
+//!
+//! Two iceoryx2 services carry a pose stream named `N` (default [`POSE_SERVICE_NAME`]):
+//! * publish-subscribe `N` with payload [`PoseFix`] (history [`HISTORY_SIZE`], so a late
+//!   subscriber gets the last fix like a latched topic);
+//! * event `N/event` ([`event_service_name`]) on which the publisher signals
+//!   [`EVENT_NEW_FIX`] after every send, so subscribers block instead of polling.
+//!
+//! Either side may create the services first (`open_or_create` with identical QoS), so start
+//! order does not matter.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::port::ReceiveError;
+use iceoryx2::port::SendError;
+use iceoryx2::port::listener::{Listener, ListenerCreateError, ListenerWaitError};
+use iceoryx2::port::notifier::{Notifier, NotifierCreateError, NotifierNotifyError};
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
+use iceoryx2::port::update_connections::{ConnectionFailure, UpdateConnections};
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::port_factory::event::PortFactory as EventPortFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubPortFactory;
+use iceoryx2::service::service_name::ServiceNameError;
+use iceoryx2::waitset::{
+    WaitSetAttachmentError, WaitSetCreateError, WaitSetRunError, WaitSetRunResult,
+};
+
+use crate::pose::PoseFix;
+
+/// Default pose service; the daemon's `--service` and `wifiloc watch --service` override it.
+pub const POSE_SERVICE_NAME: &str = "wifiloc/pose";
+
+/// Suffix appended to the pose service name to form its event service.
+pub const EVENT_SERVICE_SUFFIX: &str = "/event";
+
+/// Event service of the default pose service (`wifiloc/pose/event`).
+pub const POSE_EVENT_SERVICE_NAME: &str = "wifiloc/pose/event";
+
+/// Fixes kept for late subscribers: 1 = the last fix, delivered on connect (latched topic).
+pub const HISTORY_SIZE: usize = 1;
+
+/// Largest receive queue a subscriber may ask for; also the service's capacity per subscriber.
+pub const SUBSCRIBER_MAX_BUFFER_SIZE: usize = 16;
+
+/// Queue length the helper subscriber uses; at one fix per second a subscriber may stall 8 s
+/// before the oldest fix is overwritten (safe overflow: the publisher never blocks).
+pub const SUBSCRIBER_BUFFER_SIZE: usize = 8;
+
+/// Samples a subscriber may hold at once; the helper copies out, so 2 is plenty.
+pub const SUBSCRIBER_MAX_BORROWED_SAMPLES: usize = 2;
+
+/// Exactly one daemon publishes; a second daemon on the same service fails to start.
+pub const MAX_PUBLISHERS: usize = 1;
+
+/// Concurrent subscriber ports supported.
+pub const MAX_SUBSCRIBERS: usize = 16;
+
+/// Nodes (processes) that may have the services open: subscribers + daemon + tools.
+pub const MAX_NODES: usize = 24;
+
+/// Event notifiers: only the daemon.
+pub const MAX_NOTIFIERS: usize = 1;
+
+/// Event listeners: one per subscriber.
+pub const MAX_LISTENERS: usize = 16;
+
+/// Event id sent after every published fix.
+pub const EVENT_NEW_FIX: usize = 1;
+
+/// Event id emitted when the publisher's notifier appears (daemon started).
+pub const EVENT_PUBLISHER_STARTED: usize = 2;
+
+/// Event id emitted when the publisher's notifier is dropped (clean daemon shutdown).
+pub const EVENT_PUBLISHER_STOPPED: usize = 3;
+
+/// Event id emitted when a dead publisher (crashed daemon) is cleaned up.
+pub const EVENT_PUBLISHER_DEAD: usize = 4;
+
+/// Highest event id used, part of the event service QoS.
+pub const EVENT_ID_MAX: usize = 4;
+
+// The QoS values must be mutually consistent; checked at compile time.
+const _: () = {
+    assert!(HISTORY_SIZE >= 1);
+    assert!(HISTORY_SIZE <= SUBSCRIBER_BUFFER_SIZE);
+    assert!(SUBSCRIBER_BUFFER_SIZE <= SUBSCRIBER_MAX_BUFFER_SIZE);
+    assert!(MAX_NODES >= MAX_SUBSCRIBERS + MAX_PUBLISHERS);
+    assert!(MAX_LISTENERS >= MAX_SUBSCRIBERS);
+    assert!(EVENT_NEW_FIX <= EVENT_ID_MAX);
+    assert!(EVENT_PUBLISHER_STARTED <= EVENT_ID_MAX);
+    assert!(EVENT_PUBLISHER_STOPPED <= EVENT_ID_MAX);
+    assert!(EVENT_PUBLISHER_DEAD <= EVENT_ID_MAX);
+};
+
+/// The pose publish-subscribe service handle.
+pub type PoseService = PubSubPortFactory<ipc::Service, PoseFix, ()>;
+
+/// The pose event service handle.
+pub type PoseEventService = EventPortFactory<ipc::Service>;
+
+/// Everything that can go wrong talking to iceoryx2, with the service name for context.
+#[derive(Debug, thiserror::Error)]
+pub enum ShmError {
+    /// The node (this process's iceoryx2 identity) could not be created.
+    #[error(
+        "cannot create iceoryx2 node {name:?}: {source} (is /tmp/iceoryx2 or /dev/shm writable?)"
+    )]
+    Node {
+        /// Node name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: NodeCreationFailure,
+    },
+    /// The node name is not acceptable to iceoryx2.
+    #[error("invalid iceoryx2 node name {name:?}: {source:?}")]
+    NodeName {
+        /// The rejected name.
+        name: String,
+        /// iceoryx2's reason.
+        source: SemanticStringError,
+    },
+    /// The service name is not acceptable to iceoryx2.
+    #[error("invalid iceoryx2 service name {name:?}: {source}")]
+    ServiceName {
+        /// The rejected name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: ServiceNameError,
+    },
+    /// The pose service exists with a different type or incompatible QoS (other wifiloc version?).
+    #[error(
+        "cannot open or create pose service {name:?}: {source} (an existing service with a different PoseFix version or QoS? remove stale ones with `iox2 service` or restart the daemon)"
+    )]
+    PoseService {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    /// The event service exists with incompatible settings.
+    #[error("cannot open or create event service {name:?}: {source}")]
+    EventService {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: EventOpenOrCreateError,
+    },
+    /// The publisher port could not be created; `ExceedsMaxSupportedPublishers` means another
+    /// daemon already publishes on this service.
+    #[error(
+        "cannot create publisher on {name:?}: {source} (ExceedsMaxSupportedPublishers means another wifiloc daemon already publishes on this service)"
+    )]
+    Publisher {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: PublisherCreateError,
+    },
+    /// The subscriber port could not be created (too many subscribers?).
+    #[error("cannot create subscriber on {name:?}: {source}")]
+    Subscriber {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: SubscriberCreateError,
+    },
+    /// The notifier port could not be created.
+    #[error("cannot create event notifier on {name:?}: {source}")]
+    Notifier {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: NotifierCreateError,
+    },
+    /// The listener port could not be created (too many listeners?).
+    #[error("cannot create event listener on {name:?}: {source}")]
+    Listener {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: ListenerCreateError,
+    },
+    /// Sending a fix failed.
+    #[error("cannot publish fix on {name:?}: {source}")]
+    Send {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: SendError,
+    },
+    /// Signalling the event failed.
+    #[error("cannot notify subscribers on {name:?}: {source}")]
+    Notify {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: NotifierNotifyError,
+    },
+    /// Updating the publisher's subscriber connections failed.
+    #[error("cannot update subscriber connections on {name:?}: {source}")]
+    Connections {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: ConnectionFailure,
+    },
+    /// Receiving a fix failed.
+    #[error("cannot receive fix on {name:?}: {source}")]
+    Receive {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        #[source]
+        source: ReceiveError,
+    },
+    /// Waiting for the event failed.
+    #[error("cannot wait for fixes on {name:?}: {detail}")]
+    Wait {
+        /// Service name.
+        name: String,
+        /// What failed.
+        detail: String,
+    },
+}
+
+/// Name of the event service that belongs to pose service `pose_service`.
+pub fn event_service_name(pose_service: &str) -> String {
+    format!("{pose_service}{EVENT_SERVICE_SUFFIX}")
+}
+
+fn service_name(name: &str) -> Result<ServiceName, ShmError> {
+    ServiceName::new(name).map_err(|source| ShmError::ServiceName {
+        name: name.to_owned(),
+        source,
+    })
+}
+
+/// Creates this process's iceoryx2 node; `signals` decides whether iceoryx2 installs its own
+/// SIGINT/SIGTERM handler (tools: yes; a daemon with its own signal handling: `Disabled`).
+pub fn create_node(
+    name: &str,
+    signals: SignalHandlingMode,
+) -> Result<Node<ipc::Service>, ShmError> {
+    let node_name = NodeName::new(name).map_err(|source| ShmError::NodeName {
+        name: name.to_owned(),
+        source,
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(signals)
+        .create::<ipc::Service>()
+        .map_err(|source| ShmError::Node {
+            name: name.to_owned(),
+            source,
+        })
+}
+
+/// Opens (or creates) the pose publish-subscribe service with the one agreed QoS; use this on
+/// both sides, never a hand-rolled builder, or opening fails on a QoS mismatch.
+pub fn open_pose_service(
+    node: &Node<ipc::Service>,
+    pose_service: &str,
+) -> Result<PoseService, ShmError> {
+    node.service_builder(&service_name(pose_service)?)
+        .publish_subscribe::<PoseFix>()
+        .history_size(HISTORY_SIZE)
+        .subscriber_max_buffer_size(SUBSCRIBER_MAX_BUFFER_SIZE)
+        .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(true)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|source| ShmError::PoseService {
+            name: pose_service.to_owned(),
+            source,
+        })
+}
+
+/// Opens (or creates) the event service that belongs to `pose_service`, with the agreed QoS.
+pub fn open_pose_event_service(
+    node: &Node<ipc::Service>,
+    pose_service: &str,
+) -> Result<PoseEventService, ShmError> {
+    let name = event_service_name(pose_service);
+    node.service_builder(&service_name(&name)?)
+        .event()
+        .max_notifiers(MAX_NOTIFIERS)
+        .max_listeners(MAX_LISTENERS)
+        .max_nodes(MAX_NODES)
+        .event_id_max_value(EVENT_ID_MAX)
+        .notifier_created_event(EventId::new(EVENT_PUBLISHER_STARTED))
+        .notifier_dropped_event(EventId::new(EVENT_PUBLISHER_STOPPED))
+        .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DEAD))
+        .open_or_create()
+        .map_err(|source| ShmError::EventService { name, source })
+}
+
+/// The daemon's end: publishes fixes and wakes subscribers; the one place that knows that a
+/// send must be followed by a notify.
+pub struct PosePublisher {
+    name: String,
+    service: PoseService,
+    _event: PoseEventService,
+    publisher: Publisher<ipc::Service, PoseFix, ()>,
+    notifier: Notifier<ipc::Service>,
+    known_subscribers: usize,
+}
+
+impl std::fmt::Debug for PosePublisher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PosePublisher")
+            .field("service", &self.name)
+            .field("known_subscribers", &self.known_subscribers)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PosePublisher {
+    /// Opens both services and creates the publisher and notifier ports.
+    pub fn new(node: &Node<ipc::Service>, pose_service: &str) -> Result<PosePublisher, ShmError> {
+        let name = pose_service.to_owned();
+        let service = open_pose_service(node, pose_service)?;
+        let event = open_pose_event_service(node, pose_service)?;
+        let publisher =
+            service
+                .publisher_builder()
+                .create()
+                .map_err(|source| ShmError::Publisher {
+                    name: name.clone(),
+                    source,
+                })?;
+        let notifier = event
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_NEW_FIX))
+            .create()
+            .map_err(|source| ShmError::Notifier {
+                name: event_service_name(&name),
+                source,
+            })?;
+        let known_subscribers = service.dynamic_config().number_of_subscribers();
+        tracing::debug!(service = %name, "pose publisher ready");
+        Ok(PosePublisher {
+            name,
+            service,
+            _event: event,
+            publisher,
+            notifier,
+            known_subscribers,
+        })
+    }
+
+    /// The pose service name this publisher sends on.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+
+    /// Sends one fix (copying 264 bytes) and wakes all listeners; never blocks on a slow
+    /// subscriber (safe overflow drops that subscriber's oldest fix). Returns the number of
+    /// subscribers the fix was delivered to.
+    pub fn publish(&mut self, fix: &PoseFix) -> Result<usize, ShmError> {
+        let delivered = self
+            .publisher
+            .send_copy(*fix)
+            .map_err(|source| ShmError::Send {
+                name: self.name.clone(),
+                source,
+            })?;
+        self.known_subscribers = self.service.dynamic_config().number_of_subscribers();
+        self.notify()?;
+        Ok(delivered)
+    }
+
+    /// Call a few times per second between fixes: hands the last fix (history) to newly
+    /// connected subscribers right away and wakes them, instead of leaving them waiting for the
+    /// next window. Returns true if new subscribers were served.
+    pub fn maintain(&mut self) -> Result<bool, ShmError> {
+        let now = self.service.dynamic_config().number_of_subscribers();
+        if now == self.known_subscribers {
+            return Ok(false);
+        }
+        let grew = now > self.known_subscribers;
+        self.publisher
+            .update_connections()
+            .map_err(|source| ShmError::Connections {
+                name: self.name.clone(),
+                source,
+            })?;
+        self.known_subscribers = now;
+        if grew {
+            self.notify()?;
+        }
+        Ok(grew)
+    }
+
+    /// Number of subscriber ports currently connected to the pose service.
+    pub fn subscriber_count(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    fn notify(&self) -> Result<(), ShmError> {
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|source| ShmError::Notify {
+                name: event_service_name(&self.name),
+                source,
+            })
+    }
+}
+
+/// What ended a [`PoseSubscriber::wait`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitOutcome {
+    /// At least one fix is ready for [`PoseSubscriber::recv`].
+    Ready,
+    /// The timeout passed without a fix.
+    Timeout,
+    /// SIGINT or SIGTERM arrived (only with iceoryx2 signal handling enabled on the node).
+    Interrupted,
+    /// The publisher stopped or died; keep waiting to pick the daemon up again after a restart.
+    PublisherGone,
+}
+
+/// A subscriber's end: receives fixes (history first) and blocks on the event service.
+pub struct PoseSubscriber {
+    name: String,
+    service: PoseService,
+    _event: PoseEventService,
+    // created before `subscriber` so the publisher's wake-up after connecting reaches us
+    listener: Listener<ipc::Service>,
+    subscriber: Subscriber<ipc::Service, PoseFix, ()>,
+    signals: SignalHandlingMode,
+}
+
+impl std::fmt::Debug for PoseSubscriber {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PoseSubscriber")
+            .field("service", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PoseSubscriber {
+    /// Opens both services (creating them if the daemon is not up yet) and connects.
+    pub fn new(node: &Node<ipc::Service>, pose_service: &str) -> Result<PoseSubscriber, ShmError> {
+        let name = pose_service.to_owned();
+        let service = open_pose_service(node, pose_service)?;
+        let event = open_pose_event_service(node, pose_service)?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|source| ShmError::Listener {
+                name: event_service_name(&name),
+                source,
+            })?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER_SIZE)
+            .create()
+            .map_err(|source| ShmError::Subscriber {
+                name: name.clone(),
+                source,
+            })?;
+        Ok(PoseSubscriber {
+            name,
+            service,
+            _event: event,
+            listener,
+            subscriber,
+            signals: node.signal_handling_mode(),
+        })
+    }
+
+    /// The pose service name this subscriber listens on.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+
+    /// Next queued fix (oldest first), copied out of shared memory; `None` when the queue is empty.
+    pub fn recv(&self) -> Result<Option<PoseFix>, ShmError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(source) => Err(ShmError::Receive {
+                name: self.name.clone(),
+                source,
+            }),
+        }
+    }
+
+    /// Drains the queue and returns only the newest fix, for consumers that want "latest".
+    pub fn latest(&self) -> Result<Option<PoseFix>, ShmError> {
+        let mut last = None;
+        while let Some(f) = self.recv()? {
+            last = Some(f);
+        }
+        Ok(last)
+    }
+
+    /// Number of publishers (0 or 1) currently on the service: 0 means the daemon is not running.
+    pub fn publisher_count(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// The event listener, for attaching to an application's own [`WaitSet`].
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// Blocks until a fix is queued, the timeout passes (`None` = forever), a termination signal
+    /// arrives or the publisher goes away; consumes the event notifications it wakes on.
+    pub fn wait(&self, timeout: Option<Duration>) -> Result<WaitOutcome, ShmError> {
+        let wait_err = |detail: String| ShmError::Wait {
+            name: self.name.clone(),
+            detail,
+        };
+        if self.has_samples()? {
+            return Ok(WaitOutcome::Ready);
+        }
+        let deadline = timeout.map(|t| Instant::now() + t);
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(self.signals)
+            .create::<ipc::Service>()
+            .map_err(|e: WaitSetCreateError| wait_err(format!("cannot create WaitSet: {e}")))?;
+        let _guard =
+            waitset
+                .attach_notification(&self.listener)
+                .map_err(|e: WaitSetAttachmentError| {
+                    wait_err(format!("cannot attach listener to WaitSet: {e}"))
+                })?;
+        loop {
+            let remaining = match deadline {
+                None => Duration::MAX,
+                Some(d) => {
+                    let now = Instant::now();
+                    if now >= d {
+                        return Ok(WaitOutcome::Timeout);
+                    }
+                    d - now
+                }
+            };
+            let mut gone = false;
+            let mut listen_err = None;
+            let result = waitset
+                .wait_and_process_once_with_timeout(
+                    |_id| {
+                        if let Err(e) = self.drain_events(&mut gone) {
+                            listen_err = Some(e);
+                            return CallbackProgression::Stop;
+                        }
+                        CallbackProgression::Continue
+                    },
+                    remaining,
+                )
+                .map_err(|e: WaitSetRunError| wait_err(format!("WaitSet failed: {e}")))?;
+            if let Some(e) = listen_err {
+                return Err(wait_err(format!("listener failed: {e}")));
+            }
+            match result {
+                WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => {
+                    return Ok(WaitOutcome::Interrupted);
+                }
+                WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {}
+            }
+            if self.has_samples()? {
+                return Ok(WaitOutcome::Ready);
+            }
+            if gone {
+                return Ok(WaitOutcome::PublisherGone);
+            }
+        }
+    }
+
+    fn drain_events(&self, gone: &mut bool) -> Result<(), ListenerWaitError> {
+        self.listener.try_wait(|activation| {
+            let id = activation.id.as_value();
+            if id == EVENT_PUBLISHER_STOPPED || id == EVENT_PUBLISHER_DEAD {
+                *gone = true;
+            }
+        })?;
+        Ok(())
+    }
+
+    fn has_samples(&self) -> Result<bool, ShmError> {
+        self.subscriber
+            .has_samples()
+            .map_err(|source| ShmError::Connections {
+                name: self.name.clone(),
+                source,
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn event_service_name_rule() {
+        assert_eq!(
+            event_service_name(POSE_SERVICE_NAME),
+            POSE_EVENT_SERVICE_NAME
+        );
+        assert_eq!(event_service_name("robot7/pose"), "robot7/pose/event");
+    }
+
+    #[test]
+    fn bad_service_name_is_a_clear_error() {
+        let node = create_node("wifiloc-unit-badname", SignalHandlingMode::Disabled);
+        let Ok(node) = node else {
+            panic!("node creation failed: {:?}", node.err());
+        };
+        match open_pose_service(&node, "") {
+            Err(e @ ShmError::ServiceName { .. }) => {
+                assert!(e.to_string().contains("invalid iceoryx2 service name"));
+            }
+            other => panic!("expected ServiceName error, got {other:?}"),
+        }
+    }
+}
