@@ -28,10 +28,7 @@ fn demo_engine() -> LocateEngine {
 /// A core holding a full 4 s window of simulated scans (one per second).
 fn full_core(engine: &LocateEngine, method: Method) -> Core {
     let mut src = wifiloc::sim_source::sim_source(engine, 5, false).unwrap();
-    let mut core = Core::new(
-        Duration::from_secs(4),
-        SolveOptions { min_aps: 3, method },
-    );
+    let mut core = Core::new(Duration::from_secs(4), SolveOptions { min_aps: 3, method });
     for _ in 0..5 {
         core.on_scan(src.scan().unwrap(), engine, Stamps::now());
     }
@@ -94,10 +91,10 @@ fn publish_to_receive(b: Bencher) {
         msg.seq += 1;
         publisher.publish(&msg).unwrap();
         loop {
-            if let Some(got) = subscriber.recv().unwrap() {
-                if got.seq == msg.seq {
-                    break got.seq;
-                }
+            if let Some(got) = subscriber.recv().unwrap()
+                && got.seq == msg.seq
+            {
+                break got.seq;
             }
         }
     });

@@ -701,6 +701,47 @@ mod tests {
     }
 
     #[test]
+    fn every_key_has_a_toml_spelling() {
+        let m = map_file();
+        let toml = format!(
+            r#"
+map = {map:?}
+survey = {map:?}
+interface = "wlan0"
+source = "nl80211"
+freq = [5180, 5200, 2437]
+window = 4.5
+min_aps = 4
+method = "paper"
+service = "robot1/wifiloc/pose"
+socket = "/run/wifiloc/other.sock"
+log_format = "json"
+replay_speed = 2.0
+sim_seed = 9
+"#,
+            map = m.path().display().to_string()
+        );
+        let raw = RawConfig::from_toml(&toml, Path::new("full.toml")).unwrap();
+        let c = Config::from_raw(raw).unwrap();
+        assert_eq!(c.survey.as_deref(), Some(m.path()));
+        assert_eq!(
+            c.source,
+            SourceSpec::Nl80211 {
+                interface: "wlan0".into(),
+                freqs: vec![5180, 5200, 2437]
+            }
+        );
+        assert_eq!(c.min_aps, 4);
+        assert_eq!(c.method, Method::Paper);
+        assert_eq!(c.service, "robot1/wifiloc/pose");
+        assert_eq!(c.log_format, LogFormat::Json);
+        assert_eq!(
+            c.socket.as_deref(),
+            Some(Path::new("/run/wifiloc/other.sock"))
+        );
+    }
+
+    #[test]
     fn toml_errors_name_the_file_and_key() {
         let e = RawConfig::from_toml("windw = 4\n", Path::new("/etc/x.toml")).unwrap_err();
         let s = e.to_string();

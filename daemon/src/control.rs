@@ -83,6 +83,8 @@ fn io_err<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(io::Error) -> C
 pub struct ControlSocket {
     listener: UnixListener,
     path: PathBuf,
+    max_clients: u32,
+    idle: Duration,
 }
 
 impl ControlSocket {
@@ -113,7 +115,16 @@ impl ControlSocket {
         Ok(ControlSocket {
             listener,
             path: path.to_path_buf(),
+            max_clients: MAX_CLIENTS,
+            idle: IDLE_TIMEOUT,
         })
+    }
+
+    /// Other limits than [`MAX_CLIENTS`] and [`IDLE_TIMEOUT`] (tests use small ones).
+    pub fn with_limits(mut self, max_clients: u32, idle: Duration) -> ControlSocket {
+        self.max_clients = max_clients;
+        self.idle = idle;
+        self
     }
 
     /// The socket's path.
@@ -145,7 +156,7 @@ impl ControlSocket {
                 Ok((stream, _)) => {
                     let n = clients.fetch_add(1, Ordering::SeqCst) + 1;
                     handler.set_clients(n);
-                    if n > MAX_CLIENTS {
+                    if n > self.max_clients {
                         let mut s = stream;
                         let _ = s.set_write_timeout(Some(WRITE_TIMEOUT));
                         let _ = write_line(
@@ -153,7 +164,10 @@ impl ControlSocket {
                             &Reply::err(
                                 None,
                                 ErrorCode::Busy,
-                                format!("too many clients (at most {MAX_CLIENTS}); try again"),
+                                format!(
+                                    "too many clients (at most {}); try again",
+                                    self.max_clients
+                                ),
                             ),
                         );
                         let n = clients.fetch_sub(1, Ordering::SeqCst) - 1;
@@ -161,10 +175,11 @@ impl ControlSocket {
                         continue;
                     }
                     let (h, st, cl) = (handler.clone(), stop.clone(), clients.clone());
+                    let idle = self.idle;
                     let spawned = std::thread::Builder::new()
                         .name("wifiloc-client".into())
                         .spawn(move || {
-                            if let Err(e) = serve_client(stream, &*h, &st) {
+                            if let Err(e) = serve_client(stream, &*h, &st, idle) {
                                 tracing::debug!(error = %e, "status client ended with an error");
                             }
                             let n = cl.fetch_sub(1, Ordering::SeqCst) - 1;
@@ -254,7 +269,12 @@ impl LineBuffer {
     }
 }
 
-fn serve_client(mut stream: UnixStream, h: &dyn Handler, stop: &AtomicBool) -> io::Result<()> {
+fn serve_client(
+    mut stream: UnixStream,
+    h: &dyn Handler,
+    stop: &AtomicBool,
+    idle: Duration,
+) -> io::Result<()> {
     stream.set_nonblocking(false)?;
     stream.set_read_timeout(Some(POLL))?;
     stream.set_write_timeout(Some(WRITE_TIMEOUT))?;
@@ -279,7 +299,7 @@ fn serve_client(mut stream: UnixStream, h: &dyn Handler, stop: &AtomicBool) -> i
                     io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
                 ) =>
             {
-                if last_activity.elapsed() > IDLE_TIMEOUT {
+                if last_activity.elapsed() > idle {
                     let bye: Event<()> = Event::Bye {
                         reason: ErrorCode::Idle,
                     };
@@ -648,6 +668,32 @@ mod tests {
             ControlSocket::bind(&path),
             Err(ControlError::NotASocket(_))
         ));
+    }
+
+    #[test]
+    fn busy_and_idle_clients_are_told_why() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.sock");
+        let sock = ControlSocket::bind(&path)
+            .unwrap()
+            .with_limits(2, Duration::from_millis(300));
+        let fake = Arc::new(Fake {
+            tx: Mutex::new(Vec::new()),
+            reloads: AtomicU32::new(0),
+        });
+        let stop = Arc::new(AtomicBool::new(false));
+        let t = sock.serve(fake, stop.clone()).unwrap();
+        let (mut r1, _w1) = raw(&path);
+        let (_r2, _w2) = raw(&path);
+        // The third client gets `busy` instead of a greeting.
+        let s = UnixStream::connect(&path).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        let mut r3 = io::BufReader::new(s);
+        assert_eq!(reply(&mut r3)["error"]["code"], "busy");
+        // An idle client is told so, then closed.
+        assert_eq!(reply(&mut r1)["reason"], "idle");
+        stop.store(true, Ordering::SeqCst);
+        t.join().unwrap();
     }
 
     #[test]

@@ -30,7 +30,7 @@ const SCAN_QUEUE: usize = 4;
 /// Fix lines buffered per `watch` client before its oldest are dropped.
 const WATCH_QUEUE: usize = 16;
 /// How long a shutdown waits for a scan in progress before leaving it behind.
-const SCAN_JOIN_TIMEOUT: Duration = Duration::from_millis(1000);
+const SCAN_JOIN_TIMEOUT: Duration = Duration::from_millis(500);
 
 /// Where published fixes go: iceoryx2 in the daemon, a vector in tests.
 pub trait FixSink {
@@ -395,6 +395,13 @@ pub fn run(parts: Parts, handle: DaemonHandle, ctl_rx: Receiver<Ctl>) -> Result<
         notify_systemd,
     } = parts;
 
+    // Signals first: a SIGTERM during start-up becomes a clean stop once the loop runs.
+    let signals = if handle_signals {
+        Some(spawn_signal_thread(ctl_tx.clone())?)
+    } else {
+        None
+    };
+
     let engine = loader.load(&config.map).map_err(DaemonError::Map)?;
     let id = engine.identity().clone();
     tracing::info!(
@@ -447,12 +454,6 @@ pub fn run(parts: Parts, handle: DaemonHandle, ctl_rx: Receiver<Ctl>) -> Result<
             )
         }
         None => None,
-    };
-
-    let signals = if handle_signals {
-        Some(spawn_signal_thread(ctl_tx.clone())?)
-    } else {
-        None
     };
 
     let (scan_tx, scan_rx) = bounded(SCAN_QUEUE);
@@ -532,7 +533,16 @@ pub fn run(parts: Parts, handle: DaemonHandle, ctl_rx: Receiver<Ctl>) -> Result<
                     }
                 }
                 Ok(ScanEvent::Failed { reason, message, retry_in }) => lp.on_failure(reason, message, retry_in),
-                Ok(ScanEvent::Ended) | Err(_) => { lp.on_ended(); scan_open = false; }
+                Ok(ScanEvent::Ended) => {
+                    lp.on_ended();
+                    scan_open = false;
+                }
+                Err(_) => {
+                    tracing::error!("the scan thread stopped unexpectedly; no new fixes will come");
+                    lp.shared.set_error("the scan thread stopped unexpectedly".into());
+                    lp.on_ended();
+                    scan_open = false;
+                }
             },
             recv(ctl_rx) -> m => match m {
                 Ok(Ctl::Reload(reply)) => lp.reload(reply),
@@ -626,9 +636,11 @@ struct Loop<'a> {
 }
 
 impl Loop<'_> {
+    /// Records the state; systemd's STATUS line follows state changes and, while running,
+    /// every fix (one datagram per window).
     fn set_state(&mut self, s: DaemonState, status_line: &str) {
         lock(&self.shared.state).state = s;
-        if s != self.last_state {
+        if s != self.last_state || s == DaemonState::Running {
             self.last_state = s;
             notify(
                 self.notify_systemd,

@@ -7,6 +7,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
+use locate::knn::{KnnDb, KnnOptions};
 use locate::localize::{
     ApIndex, Fix, NoFix, NoFixReason, Oracle, PaperOptions, check_usable, known_aps, paper,
     survey_of,
@@ -33,6 +34,8 @@ pub struct LocateEngine {
     paper_site: SiteIndex,
     index: ApIndex,
     radio: RadioMap,
+    /// The fingerprint baseline, when there is a survey to build it from.
+    knn: Option<KnnDb>,
     names: HashMap<i64, Option<String>>,
 }
 
@@ -75,15 +78,21 @@ impl LocateEngine {
         let aps = known_aps(&map);
         let index = ApIndex::new(aps);
         let survey = survey_of(survey.unwrap_or(&map), map.frame());
-        tracing::info!(
-            poses = survey.poses.len(),
-            "calibrating the radio map on the survey"
-        );
+        if survey.poses.is_empty() {
+            tracing::info!("no survey fingerprints: using the generic signal model");
+        } else {
+            tracing::info!(
+                poses = survey.poses.len(),
+                "calibrating the radio map on the survey"
+            );
+        }
         let opts = RadioMapOptions {
             min_aps,
+            fallback_model: locate::model::stored_model(&map),
             ..RadioMapOptions::default()
         };
         let radio = RadioMap::build(&site, &index, &survey, opts);
+        let knn = (!survey.poses.is_empty()).then(|| KnnDb::build(&survey, KnnOptions::default()));
         let names = map
             .access_points()
             .iter()
@@ -109,6 +118,7 @@ impl LocateEngine {
             paper_site,
             index,
             radio,
+            knn,
             names,
         })
     }
@@ -163,6 +173,53 @@ impl LocateEngine {
     }
 }
 
+impl LocateEngine {
+    /// The fingerprint baseline: position and floor of the nearest survey poses in signal space.
+    fn solve_knn(&self, w: &Window, opts: &SolveOptions) -> Solution {
+        let Some(db) = &self.knn else {
+            return Solution::NoFix {
+                reason: FixReason::NoMap,
+                detail: "method knn needs survey fingerprints (--survey FILE)".into(),
+                aps_used: 0,
+            };
+        };
+        let mut obs = Vec::new();
+        let counts = self
+            .index
+            .observe(w, locate::localize::BandFilter::Any, &mut obs);
+        if let Err(nf) = check_usable(counts, opts.min_aps) {
+            return Solution::NoFix {
+                reason: no_fix_reason(&nf.reason),
+                detail: nf.reason.to_string(),
+                aps_used: counts.aps,
+            };
+        }
+        let Some(k) = db.locate(w) else {
+            return Solution::NoFix {
+                reason: FixReason::TooFewAps,
+                detail: "no survey fingerprint shares a BSSID with this window".into(),
+                aps_used: counts.aps,
+            };
+        };
+        let (lat, lon) = self.map.frame().to_wgs84(k.xy);
+        let fh = self.site.floor_height_m();
+        Solution::Fix(Position {
+            xy: k.xy,
+            level: k.level,
+            z: self.map.level_z(k.level),
+            lat,
+            lon,
+            area: self.map.area_at(k.level, k.xy).and_then(|a| a.name.clone()),
+            cov: [k.cov[0][0], k.cov[0][1], k.cov[1][1]],
+            cov_zz: (1.0 - k.level_share).clamp(0.0, 1.0) * fh * fh,
+            level_confidence: k.level_share as f32,
+            aps_used: counts.aps,
+            residual_db: f64::NAN,
+            degraded: None,
+        })
+    }
+}
+
 fn no_fix_reason(r: &NoFixReason) -> FixReason {
     match r {
         NoFixReason::EmptyWindow => FixReason::NoScans,
@@ -176,6 +233,9 @@ impl Engine for LocateEngine {
     }
 
     fn solve(&self, w: &Window, opts: &SolveOptions) -> Solution {
+        if opts.method == Method::Knn {
+            return self.solve_knn(w, opts);
+        }
         let result = match opts.method {
             Method::Robust => self.radio.solve(&self.site, &self.index, w),
             Method::Paper => paper(
@@ -185,9 +245,7 @@ impl Engine for LocateEngine {
                 &Oracle::default(),
                 &PaperOptions::default(),
             ),
-            Method::Centroid => self.centroid(w),
-            // Validated away at load time (the loader refuses knn); kept total for safety.
-            Method::Knn => self.radio.solve(&self.site, &self.index, w),
+            Method::Centroid | Method::Knn => self.centroid(w),
         };
         let fix = match result {
             Ok(f) => f,
@@ -256,7 +314,7 @@ impl Engine for LocateEngine {
 pub struct LocateLoader {
     /// Fewest APs for a fix.
     pub min_aps: u32,
-    /// The configured method (knn is refused: the daemon has no fingerprint database).
+    /// The configured method (knn needs a survey).
     pub method: Method,
     /// Survey to calibrate on.
     pub survey: Option<std::path::PathBuf>,
@@ -264,16 +322,13 @@ pub struct LocateLoader {
 
 impl EngineLoader for LocateLoader {
     fn load(&self, path: &Path) -> Result<Arc<dyn Engine>, String> {
-        if self.method == Method::Knn {
-            return Err(
-                "method knn needs a fingerprint database, which the daemon does not load; use robust, paper or centroid"
-                    .to_string(),
-            );
+        let e = LocateEngine::from_files(path, self.survey.as_deref(), self.min_aps)?;
+        if self.method == Method::Knn && e.knn.is_none() {
+            return Err(format!(
+                "method knn needs survey fingerprints: pass --survey FILE (e.g. wifi_data.osm); {} has none",
+                path.display()
+            ));
         }
-        Ok(Arc::new(LocateEngine::from_files(
-            path,
-            self.survey.as_deref(),
-            self.min_aps,
-        )?))
+        Ok(Arc::new(e))
     }
 }

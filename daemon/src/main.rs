@@ -25,6 +25,10 @@ enum Command {
     Map(cmd::map::MapCommand),
     /// Evaluate localization methods on test fingerprints with known positions.
     Eval(cmd::eval::EvalArgs),
+    /// Locate the robot from a recorded scan window (or each fingerprint node of an osmAG file).
+    Locate(cmd::locate::LocateArgs),
+    /// Draw a floor plan with walls, doors, APs and fixes (or an error CDF) as SVG.
+    Plot(cmd::plot::PlotArgs),
     /// Scan for WiFi access points over nl80211 (one line per BSS, or JSON lines).
     Scan(cmd::scan::ScanArgs),
     /// Record scans to a JSON-lines file for later replay.
@@ -50,6 +54,8 @@ fn main() -> std::process::ExitCode {
         Command::Demo(a) => cmd::demo::run(a),
         Command::Map(c) => cmd::map::run(c),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Locate(a) => cmd::locate::run(a),
+        Command::Plot(a) => cmd::plot::run(a),
         Command::Scan(a) => cmd::scan::run(a),
         Command::Record(a) => cmd::record::run(a),
         Command::Watch(a) => cmd::watch::run(a),

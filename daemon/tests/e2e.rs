@@ -214,8 +214,11 @@ fn separate_subscriber_receives_expected_positions_and_status_answers() {
         Stdio::from(std::fs::File::create(&watch_out).expect("watch out")),
     );
     let mut watch = watch;
-    // Wait until the subscriber is connected, so it sees the fixes from the first one on.
-    std::thread::sleep(Duration::from_millis(300));
+    // Wait until the subscriber is connected (it says so when no publisher is there yet), so
+    // it sees the fixes from the first one on.
+    wait_for("the subscriber to connect", &watch, || {
+        watch.log().contains("waiting").then_some(())
+    });
     let daemon = spawn(
         s.dir.path(),
         "daemon",

@@ -72,6 +72,7 @@ pub fn ap_errors<G: Geometry + ?Sized>(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
 

@@ -6,9 +6,12 @@
 //!   faithful to the paper so it can be compared against;
 //! - [`Method::Robust`] (default): residuals in the RSSI domain (where shadowing is Gaussian in
 //!   dB) with per-band parameters, a Cauchy loss by iteratively reweighted Levenberg–Marquardt,
-//!   walls and floors recomputed at every outer iteration, one transmit-power offset per radio
-//!   (with a prior), several starts from a coarse grid over the indoor cells near the strongest
-//!   readings, the AP kept on a level and inside the building, and a covariance of the position.
+//!   walls and floors recomputed at every outer iteration, optionally a transmit-power offset
+//!   (with a prior; off by default, see [`RobustOptions::fit_offsets`]), a coarse-to-fine
+//!   search (starts from a grid over the indoor cells near the strong readings, every candidate
+//!   level, on a subsample; then the best two levels on up to 900 observations), the AP kept on
+//!   a level and inside the building (bounds penalty, indoor solutions preferred), and a
+//!   covariance of the position from the weighted Jacobian.
 //!
 //! BSSIDs are pooled into physical APs by [`group_bssids`]: one radio (same
 //! [`MacAddr::radio_key`]), radios of one box across bands (same first five octets and strongly
@@ -49,6 +52,12 @@ impl Method {
     }
 }
 
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// How BSSIDs are pooled into physical APs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GroupingOptions {
@@ -78,8 +87,12 @@ impl Default for GroupingOptions {
 pub struct RobustOptions {
     /// Cauchy scale as a multiple of the model's σ (2.385 gives 95 % efficiency on Gaussians).
     pub cauchy_c: f64,
-    /// Fit one transmit-power offset per radio.
+    /// Fit a transmit-power offset (off by default: on simulated surveys at σ = 6 dB the
+    /// offset–distance trade-off let the fit slide far from the AP, mean error 4.9 → 7.5 m).
     pub fit_offsets: bool,
+    /// One offset per radio instead of one per AP (radios of a box usually share a power
+    /// setting, and per-band differences are the per-band model's job).
+    pub offset_per_radio: bool,
     /// Prior standard deviation of those offsets, dB.
     pub offset_prior_db: f64,
     /// Grid step of the start search, m.
@@ -96,9 +109,10 @@ impl Default for RobustOptions {
     fn default() -> Self {
         RobustOptions {
             cauchy_c: 2.385,
-            fit_offsets: true,
+            fit_offsets: false,
+            offset_per_radio: false,
             offset_prior_db: 3.0,
-            grid_step_m: 2.0,
+            grid_step_m: 2.5,
             grid_starts: 4,
             outer_iterations: 6,
             min_sigma_db: 1.0,
@@ -286,40 +300,43 @@ pub fn group_bssids(
     exclude: &[MacAddr],
     opts: &GroupingOptions,
 ) -> Vec<ApGroup> {
-    // Every heard BSSID with its most common band.
-    let mut index: BTreeMap<MacAddr, usize> = BTreeMap::new();
+    // Every heard BSSID (in order of first hearing) with its most common band.
+    let exclude: std::collections::HashSet<MacAddr> = exclude.iter().copied().collect();
+    let mut index: HashMap<MacAddr, usize> = HashMap::new();
+    let mut macs: Vec<MacAddr> = Vec::new();
     let mut bands: Vec<BTreeMap<Option<Band>, u32>> = Vec::new();
     for p in &survey.poses {
         for r in &p.readings {
             if exclude.contains(&r.bssid) {
                 continue;
             }
-            let n = index.len();
-            let i = *index.entry(r.bssid).or_insert(n);
-            if i == bands.len() {
+            let i = *index.entry(r.bssid).or_insert_with(|| {
+                macs.push(r.bssid);
                 bands.push(BTreeMap::new());
-            }
+                macs.len() - 1
+            });
             *bands[i].entry(r.band()).or_default() += 1;
         }
     }
-    let macs: Vec<MacAddr> = {
-        let mut v = vec![MacAddr::default(); index.len()];
-        for (m, i) in &index {
-            v[*i] = *m;
-        }
-        v
-    };
+    // Radios (radio keys) in order of first appearance, and each BSSID's radio.
+    let mut radio_index: HashMap<MacAddr, usize> = HashMap::new();
+    let mut radio_keys: Vec<MacAddr> = Vec::new();
+    let mut radio_first: Vec<usize> = Vec::new();
+    let radio_of: Vec<usize> = macs
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            *radio_index.entry(m.radio_key()).or_insert_with(|| {
+                radio_keys.push(m.radio_key());
+                radio_first.push(i);
+                radio_keys.len() - 1
+            })
+        })
+        .collect();
     let mut dsu = Dsu((0..macs.len()).collect());
     if opts.pool_radios {
-        let mut by_key: HashMap<MacAddr, usize> = HashMap::new();
-        for (i, m) in macs.iter().enumerate() {
-            let k = m.radio_key();
-            match by_key.get(&k) {
-                Some(&j) => dsu.union(i, j),
-                None => {
-                    by_key.insert(k, i);
-                }
-            }
+        for (i, &r) in radio_of.iter().enumerate() {
+            dsu.union(i, radio_first[r]);
         }
     }
     for g in declared {
@@ -329,45 +346,47 @@ pub fn group_bssids(
         }
     }
     if opts.pool_bands {
-        // Candidate radios: same first five octets. Per-pose mean RSSI of each radio.
-        let mut radio_of: BTreeMap<MacAddr, Vec<usize>> = BTreeMap::new();
-        for (i, m) in macs.iter().enumerate() {
-            radio_of.entry(m.radio_key()).or_default().push(i);
-        }
-        let mut series: BTreeMap<MacAddr, HashMap<usize, (f64, u32)>> = BTreeMap::new();
+        // Per radio, (pose, mean RSSI) in pose order.
+        let mut series: Vec<Vec<(usize, f64)>> = vec![Vec::new(); radio_keys.len()];
+        let mut acc: BTreeMap<usize, (f64, u32)> = BTreeMap::new();
         for (pi, p) in survey.poses.iter().enumerate() {
+            acc.clear();
             for r in &p.readings {
-                if !index.contains_key(&r.bssid) {
-                    continue;
+                if let Some(&i) = index.get(&r.bssid) {
+                    let e = acc.entry(radio_of[i]).or_insert((0.0, 0));
+                    e.0 += r.rssi_dbm;
+                    e.1 += 1;
                 }
-                let e = series
-                    .entry(r.bssid.radio_key())
-                    .or_default()
-                    .entry(pi)
-                    .or_insert((0.0, 0));
-                e.0 += r.rssi_dbm;
-                e.1 += 1;
+            }
+            for (&ri, &(sum, n)) in &acc {
+                series[ri].push((pi, sum / f64::from(n)));
             }
         }
-        let keys: Vec<MacAddr> = radio_of.keys().copied().collect();
-        for (a_i, a) in keys.iter().enumerate() {
-            for b in &keys[a_i + 1..] {
-                if a.0[..5] != b.0[..5] {
-                    continue;
+        // Candidates: radios with the same first five octets (sorted so equal prefixes meet).
+        let mut order: Vec<usize> = (0..radio_keys.len()).collect();
+        order.sort_by_key(|&r| radio_keys[r]);
+        for (ai, &a) in order.iter().enumerate() {
+            for &b in &order[ai + 1..] {
+                if radio_keys[a].0[..5] != radio_keys[b].0[..5] {
+                    break;
                 }
                 let (sa, sb) = (&series[a], &series[b]);
-                let mut xa = Vec::new();
-                let mut xb = Vec::new();
-                for (pi, (s, n)) in sa {
-                    if let Some((t, m)) = sb.get(pi) {
-                        xa.push(s / f64::from(*n));
-                        xb.push(t / f64::from(*m));
+                let (mut xa, mut xb) = (Vec::new(), Vec::new());
+                let (mut i, mut j) = (0, 0);
+                while i < sa.len() && j < sb.len() {
+                    match sa[i].0.cmp(&sb[j].0) {
+                        std::cmp::Ordering::Less => i += 1,
+                        std::cmp::Ordering::Greater => j += 1,
+                        std::cmp::Ordering::Equal => {
+                            xa.push(sa[i].1);
+                            xb.push(sb[j].1);
+                            i += 1;
+                            j += 1;
+                        }
                     }
                 }
-                if xa.len() >= opts.min_common_poses
-                    && pearson(&xa, &xb) >= opts.min_correlation
-                {
-                    dsu.union(radio_of[a][0], radio_of[b][0]);
+                if xa.len() >= opts.min_common_poses && pearson(&xa, &xb) >= opts.min_correlation {
+                    dsu.union(radio_first[a], radio_first[b]);
                 }
             }
         }
@@ -404,7 +423,11 @@ pub fn observations(survey: &Survey, group: &ApGroup) -> Vec<Observation> {
     for (pi, p) in survey.poses.iter().enumerate() {
         let mut acc: BTreeMap<usize, (f64, u32, Option<Band>)> = BTreeMap::new();
         for r in &p.readings {
-            if group.bssids.binary_search_by(|(m, _)| m.cmp(&r.bssid)).is_ok() {
+            if group
+                .bssids
+                .binary_search_by(|(m, _)| m.cmp(&r.bssid))
+                .is_ok()
+            {
                 let key = r.bssid.radio_key();
                 if let Some(ri) = group.radios.iter().position(|k| *k == key) {
                     let e = acc.entry(ri).or_insert((0.0, 0, r.band()));
@@ -418,6 +441,42 @@ pub fn observations(survey: &Survey, group: &ApGroup) -> Vec<Observation> {
                 xy: p.xy,
                 level: p.level,
                 rssi: s / f64::from(n),
+                band,
+                radio: ri,
+                pose: pi,
+            });
+        }
+    }
+    out
+}
+
+/// The observations of every group in one pass over the survey (what `map_aps` uses; the
+/// per-group [`observations`] rescans the survey each time).
+pub fn observations_all(survey: &Survey, groups: &[ApGroup]) -> Vec<Vec<Observation>> {
+    let mut radio_of: HashMap<MacAddr, (usize, usize)> = HashMap::new();
+    for (gi, g) in groups.iter().enumerate() {
+        for (m, _) in &g.bssids {
+            if let Some(ri) = g.radios.iter().position(|k| *k == m.radio_key()) {
+                radio_of.insert(*m, (gi, ri));
+            }
+        }
+    }
+    let mut out: Vec<Vec<Observation>> = vec![Vec::new(); groups.len()];
+    let mut acc: BTreeMap<(usize, usize), (f64, u32, Option<Band>)> = BTreeMap::new();
+    for (pi, p) in survey.poses.iter().enumerate() {
+        acc.clear();
+        for r in &p.readings {
+            if let Some(&(gi, ri)) = radio_of.get(&r.bssid) {
+                let e = acc.entry((gi, ri)).or_insert((0.0, 0, r.band()));
+                e.0 += r.rssi_dbm;
+                e.1 += 1;
+            }
+        }
+        for (&(gi, ri), &(sum, n, band)) in &acc {
+            out[gi].push(Observation {
+                xy: p.xy,
+                level: p.level,
+                rssi: sum / f64::from(n),
                 band,
                 radio: ri,
                 pose: pi,
@@ -652,8 +711,14 @@ const LN10: f64 = std::f64::consts::LN_10;
 const BOUNDS_PENALTY: f64 = 3.0;
 /// Free-space grid cells re-scored with walls when choosing starts.
 const RESCORE_CELLS: usize = 24;
+/// How far a solution may be moved to get indoors, m.
+const SNAP_RADIUS_M: f64 = 4.0;
+/// Levels that go on from the coarse stage to the fine one.
+const FINE_LEVELS: usize = 3;
+/// Observations (an even subsample) the fine stage uses at most.
+const FINE_OBS: usize = 900;
 /// Observations (an even subsample) the start search uses.
-const COARSE_OBS: usize = 240;
+const COARSE_OBS: usize = 250;
 
 impl RssiProblem<'_> {
     fn nparams(&self) -> usize {
@@ -681,7 +746,11 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for RssiProblem<'_> {
         for (i, o) in self.obs.iter().enumerate() {
             let d2 = (x - o.x).powi(2) + (y - o.y).powi(2) + o.dz2;
             let d = d2.sqrt().max(MIN_DISTANCE_M);
-            let off = if self.fit_offsets { self.p[2 + o.radio] } else { 0.0 };
+            let off = if self.fit_offsets {
+                self.p[2 + o.radio]
+            } else {
+                0.0
+            };
             r[i] = o.sw * (o.target + 10.0 * o.n * d.log10() - off);
         }
         let mut k = self.obs.len();
@@ -770,10 +839,20 @@ impl<G: Geometry + ?Sized> RobustCtx<'_, G> {
         let z_ap = self.geom.level_z(self.level);
         let mut fr = Vec::with_capacity(self.obs.len());
         let mut res = Vec::with_capacity(self.obs.len());
+        // Observations come grouped by pose; the radios of one pose share one link.
+        let mut cached: Option<(usize, crate::geometry::Link)> = None;
         for o in self.obs {
             let pl = self.model.for_band(o.band);
-            let l = link(self.geom, xy, self.level, o.xy, o.level);
-            let base = pl.rssi0 - pl.effective_walls(l.walls) * pl.wall_db
+            let l = match cached {
+                Some((p, l)) if p == o.pose => l,
+                _ => {
+                    let l = link(self.geom, xy, self.level, o.xy, o.level);
+                    cached = Some((o.pose, l));
+                    l
+                }
+            };
+            let base = pl.rssi0
+                - pl.effective_walls(l.walls) * pl.wall_db
                 - f64::from(l.floors) * pl.floor_db;
             let off = offsets.get(o.radio).copied().unwrap_or(0.0);
             let pred = base + off - 10.0 * pl.n * l.d.max(MIN_DISTANCE_M).log10();
@@ -833,7 +912,10 @@ impl<G: Geometry + ?Sized> RobustCtx<'_, G> {
                 hi: self.hi,
                 p: DVector::from_vec(p0),
             };
+            // Relative tolerances of 1e-6 are far below the metre-scale answer we need.
             let (res, _report) = LevenbergMarquardt::new()
+                .with_ftol(1e-6)
+                .with_xtol(1e-6)
                 .with_patience(50)
                 .minimize(problem);
             let p = res.p.clone();
@@ -850,6 +932,13 @@ impl<G: Geometry + ?Sized> RobustCtx<'_, G> {
                 break;
             }
         }
+        let mut indoors = self.geom.is_indoors(self.level, xy);
+        if !indoors && let Some(p) = self.snap_indoors(xy) {
+            // A solution just outside an area (in a wall gap, or past an outline by a metre)
+            // moves to the nearest indoor point; the cost below is evaluated there.
+            xy = p;
+            indoors = true;
+        }
         let cost = self.cost(xy, &offsets);
         let cov = last.and_then(|(fr, p)| self.covariance(&fr, p));
         Some(Solved {
@@ -857,8 +946,24 @@ impl<G: Geometry + ?Sized> RobustCtx<'_, G> {
             offsets,
             cost,
             cov,
-            indoors: self.geom.is_indoors(self.level, xy),
+            indoors,
         })
+    }
+
+    /// The nearest indoor point within `SNAP_RADIUS_M` (rings of 0.5 m, 16 directions).
+    fn snap_indoors(&self, xy: P2) -> Option<P2> {
+        let mut r = 0.5;
+        while r <= SNAP_RADIUS_M {
+            for k in 0..16 {
+                let a = f64::from(k) * std::f64::consts::PI / 8.0;
+                let p = [xy[0] + r * a.cos(), xy[1] + r * a.sin()];
+                if self.geom.is_indoors(self.level, p) {
+                    return Some(p);
+                }
+            }
+            r += 0.5;
+        }
+        None
     }
 
     /// (JᵀJ)⁻¹ scaled by the weighted residual variance, position block.
@@ -919,13 +1024,13 @@ impl<G: Geometry + ?Sized> RobustCtx<'_, G> {
             return out;
         };
         out.push(best.xy);
-        let thr = best.rssi - 15.0;
+        let thr = best.rssi - 10.0;
         let (mut lo, mut hi) = (best.xy, best.xy);
         for o in pool.iter().filter(|o| o.rssi >= thr) {
             lo = [lo[0].min(o.xy[0]), lo[1].min(o.xy[1])];
             hi = [hi[0].max(o.xy[0]), hi[1].max(o.xy[1])];
         }
-        let m = 12.0;
+        let m = 10.0;
         lo = [(lo[0] - m).max(self.lo[0]), (lo[1] - m).max(self.lo[1])];
         hi = [(hi[0] + m).min(self.hi[0]), (hi[1] + m).min(self.hi[1])];
         let step = self.opts.grid_step_m.max(0.5);
@@ -1018,6 +1123,30 @@ fn candidate_levels(obs: &[Observation], levels: &[i32]) -> Vec<i32> {
     out
 }
 
+/// Every k-th pose with all its observations, so at most about `max` remain (all radios of
+/// a kept pose stay, so every radio keeps its share).
+fn subsample_by_pose(obs: &[Observation], max: usize) -> Vec<Observation> {
+    let k = obs.len().div_ceil(max.max(1)).max(1);
+    if k == 1 {
+        return obs.to_vec();
+    }
+    let mut out = Vec::with_capacity(max + 8);
+    let mut rank = 0usize;
+    let mut last = usize::MAX;
+    for o in obs {
+        if o.pose != last {
+            if last != usize::MAX {
+                rank += 1;
+            }
+            last = o.pose;
+        }
+        if rank.is_multiple_of(k) {
+            out.push(*o);
+        }
+    }
+    out
+}
+
 fn make_ctx<'a, G: Geometry + ?Sized>(
     obs: &'a [Observation],
     model: &'a SignalModel,
@@ -1056,13 +1185,30 @@ pub fn estimate_robust<G: Geometry + ?Sized>(
     }
     // Coarse: an even subsample of the observations (not the strongest: selecting on the
     // noise would bias the fit), every candidate level and start, few iterations.
-    let step = obs.len().div_ceil(COARSE_OBS).max(1);
-    let sub: Vec<Observation> = obs.iter().step_by(step).copied().collect();
-    let radios = group.radios.len();
+    let (radios, shared);
+    let obs: &[Observation] = if opts.offset_per_radio {
+        radios = group.radios.len();
+        obs
+    } else {
+        radios = 1;
+        shared = obs
+            .iter()
+            .map(|o| Observation { radio: 0, ..*o })
+            .collect::<Vec<_>>();
+        &shared
+    };
+    let sub = subsample_by_pose(obs, COARSE_OBS);
     let ctx_for = |level: i32, o| make_ctx(o, model, geom, level, radios, opts);
-    let mut best: Option<(i32, Solved)> = None;
+    // The structure search (level, basin) runs without power offsets: an offset can trade
+    // against a floor's or a few walls' loss and lure the search to the wrong level.
+    let coarse_opts = RobustOptions {
+        fit_offsets: false,
+        ..*opts
+    };
+    // The subsample is the same for every level, so coarse costs compare across levels.
+    let mut coarse_by_level: Vec<(i32, Solved)> = Vec::new();
     for level in cands {
-        let Some(ctx) = ctx_for(level, &sub) else {
+        let Some(ctx) = make_ctx(&sub, model, geom, level, radios, &coarse_opts) else {
             continue;
         };
         let mut coarse: Option<Solved> = None;
@@ -1077,10 +1223,22 @@ pub fn estimate_robust<G: Geometry + ?Sized>(
                 coarse = Some(sol);
             }
         }
-        let Some(coarse) = coarse else { continue };
-        // Fine: all observations from this level's coarse winner; levels compete on the
-        // full robust cost.
-        let Some(full) = ctx_for(level, obs) else {
+        if let Some(c) = coarse {
+            coarse_by_level.push((level, c));
+        }
+    }
+    coarse_by_level.sort_by(|a, b| {
+        (b.1.indoors, -b.1.cost)
+            .partial_cmp(&(a.1.indoors, -a.1.cost))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    coarse_by_level.truncate(FINE_LEVELS);
+    // Fine: up to FINE_OBS observations (an even subsample) from each surviving level's
+    // coarse winner; levels compete on the full robust cost.
+    let fine_obs = subsample_by_pose(obs, FINE_OBS);
+    let mut best: Option<(i32, Solved)> = None;
+    for (level, coarse) in coarse_by_level {
+        let Some(full) = ctx_for(level, &fine_obs) else {
             continue;
         };
         let Some(fine) = full.solve_from(coarse.xy, opts.outer_iterations) else {
@@ -1101,7 +1259,11 @@ pub fn estimate_robust<G: Geometry + ?Sized>(
         z: geom.level_z(level),
         level,
         cov: sol.cov,
-        offsets_db: sol.offsets,
+        offsets_db: if opts.fit_offsets {
+            sol.offsets
+        } else {
+            Vec::new()
+        },
         observations: obs.len(),
         poses: distinct_poses(obs),
         residual_db,
@@ -1117,8 +1279,18 @@ pub fn estimate_group<G: Geometry + ?Sized>(
     geom: &G,
     opts: &MapApsOptions,
 ) -> Result<ApEstimate, SkipReason> {
-    let obs = observations(survey, group);
-    let poses = distinct_poses(&obs);
+    estimate_observed(group, &observations(survey, group), model, geom, opts)
+}
+
+/// Places one group from its observations (see [`observations_all`]).
+pub fn estimate_observed<G: Geometry + ?Sized>(
+    group: &ApGroup,
+    obs: &[Observation],
+    model: &SignalModel,
+    geom: &G,
+    opts: &MapApsOptions,
+) -> Result<ApEstimate, SkipReason> {
+    let poses = distinct_poses(obs);
     if poses < opts.min_poses.max(1) {
         return Err(SkipReason::TooFewPoses {
             poses,
@@ -1126,18 +1298,16 @@ pub fn estimate_group<G: Geometry + ?Sized>(
         });
     }
     match opts.method {
-        Method::Trilateration => {
-            estimate_paper(group, &obs, model, geom, 0, opts.paper_max_samples)
-        }
+        Method::Trilateration => estimate_paper(group, obs, model, geom, 0, opts.paper_max_samples),
         Method::Paper => estimate_paper(
             group,
-            &obs,
+            obs,
             model,
             geom,
             opts.paper_iterations,
             opts.paper_max_samples,
         ),
-        Method::Robust => estimate_robust(group, &obs, model, geom, &opts.robust),
+        Method::Robust => estimate_robust(group, obs, model, geom, &opts.robust),
     }
 }
 
@@ -1155,8 +1325,9 @@ pub fn map_aps<G: Geometry + ?Sized>(
     let groups = group_bssids(survey, declared, exclude, &opts.grouping);
     let total = groups.len();
     let mut out = Mapping::default();
-    for (i, g) in groups.into_iter().enumerate() {
-        match estimate_group(survey, &g, model, geom, opts) {
+    let all = observations_all(survey, &groups);
+    for (i, (g, obs)) in groups.into_iter().zip(all).enumerate() {
+        match estimate_observed(&g, &obs, model, geom, opts) {
             Ok(e) => out.placed.push(e),
             Err(reason) => out.skipped.push(Skipped { group: g, reason }),
         }
@@ -1166,6 +1337,7 @@ pub fn map_aps<G: Geometry + ?Sized>(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
     use crate::sim::{SimOptions, demo_building, place_aps, simulate};

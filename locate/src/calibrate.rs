@@ -51,7 +51,9 @@ impl Default for CalibrationOptions {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrationError {
     /// No AP with a known position was given, so there is no distance to regress against.
-    #[error("no APs with known positions: calibration needs `osmAG:WiFi:AP:learn` APs (or use self-calibration)")]
+    #[error(
+        "no APs with known positions: calibration needs `osmAG:WiFi:AP:learn` APs (or use self-calibration)"
+    )]
     NoKnownAps,
     /// The known APs were never heard in the survey.
     #[error("none of the {aps} known APs is heard at any survey pose")]
@@ -135,7 +137,9 @@ pub fn collect_pairs<G: Geometry + ?Sized>(
             let mut radios: BTreeMap<MacAddr, (f64, u32, Option<Band>)> = BTreeMap::new();
             for r in &pose.readings {
                 if ap.has(r.bssid) {
-                    let e = radios.entry(r.bssid.radio_key()).or_insert((0.0, 0, r.band()));
+                    let e = radios
+                        .entry(r.bssid.radio_key())
+                        .or_insert((0.0, 0, r.band()));
                     e.0 += r.rssi_dbm;
                     e.1 += 1;
                 }
@@ -212,7 +216,8 @@ pub fn fit_pairs(
         sigma_db: 0.0,
     };
     // Eq. 4–5: W = Σ N·e / Σ N² with e the LOS-model excess loss.
-    let los_model = |p: &Pair| pl.rssi0 - 10.0 * pl.n * p.d.max(crate::model::MIN_DISTANCE_M).log10();
+    let los_model =
+        |p: &Pair| pl.rssi0 - 10.0 * pl.n * p.d.max(crate::model::MIN_DISTANCE_M).log10();
     let (mut num, mut den) = (0.0, 0.0);
     for p in &nlos {
         let nw = pl.effective_walls(p.walls);
@@ -279,14 +284,21 @@ pub fn calibrate<G: Geometry + ?Sized>(
         bands.sort_unstable();
         bands.dedup();
         for b in bands {
-            let sub: Vec<Pair> = pairs.iter().filter(|p| p.band == Some(b)).copied().collect();
+            let sub: Vec<Pair> = pairs
+                .iter()
+                .filter(|p| p.band == Some(b))
+                .copied()
+                .collect();
             match fit_pairs(&sub, opts) {
                 Ok((pl, st)) => {
                     model.bands.push((b, pl));
                     per_band.push((b, st));
                 }
                 Err(e) => {
-                    tracing::info!(band = b.label(), "no separate parameters for this band: {e}");
+                    tracing::info!(
+                        band = b.label(),
+                        "no separate parameters for this band: {e}"
+                    );
                 }
             }
         }
@@ -299,6 +311,7 @@ pub fn calibrate<G: Geometry + ?Sized>(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
 

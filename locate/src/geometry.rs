@@ -184,6 +184,7 @@ impl Geometry for SegmentGeometry {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
 
@@ -191,7 +192,10 @@ mod tests {
         SegmentGeometry::from_areas(
             vec![
                 (1, vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]),
-                (1, vec![[10.0, 0.0], [20.0, 0.0], [20.0, 10.0], [10.0, 10.0]]),
+                (
+                    1,
+                    vec![[10.0, 0.0], [20.0, 0.0], [20.0, 10.0], [10.0, 10.0]],
+                ),
             ],
             3.2,
         )

@@ -122,6 +122,7 @@ pub fn clean(survey: &Survey, opts: &HygieneOptions) -> (Survey, HygieneReport) 
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
     use crate::survey::Pose;

@@ -151,7 +151,9 @@ impl KnnDb {
         // Inverse-distance weights; an exact match takes all the weight (as scikit-learn).
         let exact: Vec<usize> = best.iter().filter(|b| b.0 <= 1e-12).map(|b| b.1).collect();
         let wts: Vec<(f64, usize)> = if exact.is_empty() {
-            best.iter().map(|b| (1.0 / b.0.max(0.0).sqrt(), b.1)).collect()
+            best.iter()
+                .map(|b| (1.0 / b.0.max(0.0).sqrt(), b.1))
+                .collect()
         } else {
             exact.into_iter().map(|i| (1.0, i)).collect()
         };
@@ -190,18 +192,8 @@ impl KnnDb {
     }
 }
 
-impl BandFilter {
-    /// Whether a reading on `freq` passes (frequency-less readings pass only `Any`).
-    pub fn accepts_reading(self, freq: Option<u32>) -> bool {
-        match self {
-            BandFilter::Paper5G => freq.is_some_and(|f| (5180..=5320).contains(&f)),
-            BandFilter::G5 => freq.and_then(osmag::Band::from_mhz) == Some(osmag::Band::G5),
-            BandFilter::Any => true,
-        }
-    }
-}
-
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
     use crate::survey::{Pose, Reading};

@@ -4,6 +4,7 @@
 //! Our default method lives in [`crate::radiomap`]; [`Localizer`] ties them together.
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use nalgebra::{Matrix4x3, U3, U4, Vector3, Vector4, storage::Owned};
 use osmag::{Band, MacAddr};
@@ -40,6 +41,17 @@ impl BandFilter {
     }
 }
 
+impl BandFilter {
+    /// Whether a reading on `freq` passes (frequency-less readings pass only `Any`).
+    pub fn accepts_reading(self, freq: Option<u32>) -> bool {
+        match self {
+            BandFilter::Paper5G => freq.is_some_and(|f| (5180..=5320).contains(&f)),
+            BandFilter::G5 => freq.and_then(Band::from_mhz) == Some(Band::G5),
+            BandFilter::Any => true,
+        }
+    }
+}
+
 /// How the window's BSSIDs met the AP map: the reasons behind a no-fix.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MatchCounts {
@@ -64,10 +76,14 @@ pub struct MatchCounts {
 /// BSSID → AP lookup over the map's APs (exact BSSIDs first, then radio keys).
 #[derive(Debug, Clone)]
 pub struct ApIndex {
-    aps: Vec<KnownAp>,
-    exact: HashMap<MacAddr, Vec<(u32, Option<Band>)>>,
-    radio: HashMap<MacAddr, Vec<(u32, Option<Band>)>>,
+    // Shared so cloning an index (one per Localizer) is a reference count.
+    aps: Arc<Vec<KnownAp>>,
+    exact: Arc<BssidMap>,
+    radio: Arc<BssidMap>,
 }
+
+/// BSSID (or radio key) → (AP index, band declared in the map).
+type BssidMap = HashMap<MacAddr, Vec<(u32, Option<Band>)>>;
 
 /// One AP's reading in a window: the strongest of its BSSIDs that the band filter accepts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,8 +99,8 @@ pub struct ApObs {
 impl ApIndex {
     /// Indexes the APs; a BSSID listed twice by one AP counts once.
     pub fn new(aps: Vec<KnownAp>) -> ApIndex {
-        let mut exact: HashMap<MacAddr, Vec<(u32, Option<Band>)>> = HashMap::new();
-        let mut radio: HashMap<MacAddr, Vec<(u32, Option<Band>)>> = HashMap::new();
+        let mut exact: BssidMap = HashMap::new();
+        let mut radio: BssidMap = HashMap::new();
         for (i, ap) in aps.iter().enumerate() {
             for &(m, band) in &ap.bssids {
                 let e = exact.entry(m).or_default();
@@ -97,7 +113,11 @@ impl ApIndex {
                 }
             }
         }
-        ApIndex { aps, exact, radio }
+        ApIndex {
+            aps: Arc::new(aps),
+            exact: Arc::new(exact),
+            radio: Arc::new(radio),
+        }
     }
 
     /// The indexed APs.
@@ -410,8 +430,9 @@ impl levenberg_marquardt::LeastSquaresProblem<f64, U4, U3> for PaperProblem<'_> 
         let mut r = Vector4::zeros();
         for k in 0..3 {
             let a = self.aps[k];
-            let dist = ((self.p[0] - a[0]).powi(2) + (self.p[1] - a[1]).powi(2) + (z - a[2]).powi(2))
-                .sqrt();
+            let dist =
+                ((self.p[0] - a[0]).powi(2) + (self.p[1] - a[1]).powi(2) + (z - a[2]).powi(2))
+                    .sqrt();
             r[k] = (self.w[k] * self.s[k]).sqrt() * (dist - self.d[k]);
         }
         if let Some((dist, _)) = self.outside() {
@@ -445,7 +466,14 @@ impl levenberg_marquardt::LeastSquaresProblem<f64, U4, U3> for PaperProblem<'_> 
 /// The authors' wall rule: one wall (the nearest to the robot) per link, and only if it is
 /// within 10 m, the reading is below −30 dBm, the edge is longer than 1 m, and it is an outer
 /// wall or within 5 m.
-fn paper_corrected(site: &SiteIndex, level: i32, robot: P2, ap: P2, rssi: f64, o: &PaperOptions) -> f64 {
+fn paper_corrected(
+    site: &SiteIndex,
+    level: i32,
+    robot: P2,
+    ap: P2,
+    rssi: f64,
+    o: &PaperOptions,
+) -> f64 {
     match site.first_hit(level, robot, ap) {
         Some(h)
             if h.dist_m < 10.0
@@ -488,7 +516,10 @@ fn paper_solve(
                 site.outline_centroid(level, oi)
             })
             .find(|c| site.in_outlines(level, outlines, *c))
-            .or_else(|| site.nearest_in_outlines(level, outlines, start).map(|(_, p)| p))
+            .or_else(|| {
+                site.nearest_in_outlines(level, outlines, start)
+                    .map(|(_, p)| p)
+            })
             .unwrap_or(start)
     };
     let d = [
@@ -496,7 +527,11 @@ fn paper_solve(
         paper_distance(rssi[1], o),
         paper_distance(rssi[2], o),
     ];
-    let w = [paper_weight(rssi[0]), paper_weight(rssi[1]), paper_weight(rssi[2])];
+    let w = [
+        paper_weight(rssi[0]),
+        paper_weight(rssi[1]),
+        paper_weight(rssi[2]),
+    ];
     let mut starts: Vec<P2> = vec![start];
     if o.multi_start {
         for k in 0..3 {
@@ -527,10 +562,9 @@ fn paper_solve(
             let z = prob.z();
             for k in 0..3 {
                 let a = prob.aps[k];
-                let dist = ((prob.p[0] - a[0]).powi(2)
-                    + (prob.p[1] - a[1]).powi(2)
-                    + (z - a[2]).powi(2))
-                .sqrt();
+                let dist =
+                    ((prob.p[0] - a[0]).powi(2) + (prob.p[1] - a[1]).powi(2) + (z - a[2]).powi(2))
+                        .sqrt();
                 prob.s[k] = 1.0 / (dist - prob.d[k]).abs().max(0.05);
             }
             let (p2, _) = lm.minimize(prob);
@@ -541,7 +575,8 @@ fn paper_solve(
         for k in 0..3 {
             let a = prob.aps[k];
             let dist =
-                ((prob.p[0] - a[0]).powi(2) + (prob.p[1] - a[1]).powi(2) + (z - a[2]).powi(2)).sqrt();
+                ((prob.p[0] - a[0]).powi(2) + (prob.p[1] - a[1]).powi(2) + (z - a[2]).powi(2))
+                    .sqrt();
             obj += w[k] * (dist - d[k]).abs();
         }
         if let Some((dist, _)) = prob.outside() {
@@ -628,10 +663,7 @@ pub fn paper(
     // Strongest reading per AP position, then the strongest `max_aps`.
     let mut per_ap: Vec<(usize, f64, MacAddr)> = Vec::new();
     for c in chosen {
-        match per_ap
-            .iter_mut()
-            .find(|p| aps[p.0].xy == aps[c.0].xy)
-        {
+        match per_ap.iter_mut().find(|p| aps[p.0].xy == aps[c.0].xy) {
             Some(p) if p.1 >= c.1 => {}
             Some(p) => *p = c,
             None => per_ap.push(c),
@@ -801,6 +833,7 @@ impl<'a> Localizer<'a> {
             Method::Centroid => {
                 let mut obs = Vec::new();
                 let counts = self.index.observe(w, self.centroid.band, &mut obs);
+                tracing::debug!(?obs, "centroid: per-AP observations");
                 check_usable(counts, 1)?;
                 let aps = self.index.aps();
                 let (xy, level, cov) = centroid(&obs, aps, self.centroid.k).ok_or(NoFix {

@@ -69,7 +69,8 @@ pub fn mahalanobis2(err: P2, cov: [[f64; 2]; 2]) -> f64 {
         [cov[1][1] / det, -cov[0][1] / det],
         [-cov[1][0] / det, cov[0][0] / det],
     ];
-    err[0] * (inv[0][0] * err[0] + inv[0][1] * err[1]) + err[1] * (inv[1][0] * err[0] + inv[1][1] * err[1])
+    err[0] * (inv[0][0] * err[0] + inv[0][1] * err[1])
+        + err[1] * (inv[1][0] * err[0] + inv[1][1] * err[1])
 }
 
 /// χ²(2) quantile at 95 %: a 2D error is inside the 95 % ellipse iff its d² is below this.
@@ -112,6 +113,7 @@ pub fn crb_trace(p: P2, z: f64, aps: &[[f64; 3]], n: f64, sigma_db: f64) -> Opti
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
 

@@ -106,6 +106,65 @@ impl SignalModel {
     }
 }
 
+/// Tags `map-aps` writes on every AP node it places, so the online phase can use the model the
+/// offline phase fitted even without the survey at hand.
+pub mod tags {
+    /// RSSI at 1 m, dBm.
+    pub const RSSI0: &str = "wifiloc:model:rssi0";
+    /// Path-loss exponent.
+    pub const N: &str = "wifiloc:model:n";
+    /// Loss per wall, dB.
+    pub const WALL_DB: &str = "wifiloc:model:wall_db";
+    /// Loss per floor, dB.
+    pub const FLOOR_DB: &str = "wifiloc:model:floor_db";
+}
+
+/// The path-loss model stored in an AP map by `map-aps` (the median of each parameter over the
+/// AP nodes that carry all four tags), or `None` when no AP node carries it.
+pub fn stored_model(map: &osmag::Map) -> Option<PathLoss> {
+    let mut cols: [Vec<f64>; 4] = Default::default();
+    for ap in map.access_points() {
+        let get = |k: &str| {
+            ap.tags
+                .iter()
+                .find(|(tk, _)| tk == k)
+                .and_then(|(_, v)| v.trim().parse::<f64>().ok())
+                .filter(|v| v.is_finite())
+        };
+        if let (Some(a), Some(b), Some(c), Some(d)) = (
+            get(tags::RSSI0),
+            get(tags::N),
+            get(tags::WALL_DB),
+            get(tags::FLOOR_DB),
+        ) {
+            for (col, v) in cols.iter_mut().zip([a, b, c, d]) {
+                col.push(v);
+            }
+        }
+    }
+    if cols[0].is_empty() {
+        return None;
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let m = v.len() / 2;
+        if v.len() % 2 == 1 {
+            v[m]
+        } else {
+            0.5 * (v[m - 1] + v[m])
+        }
+    };
+    let [mut a, mut b, mut c, mut d] = cols;
+    Some(PathLoss {
+        rssi0: med(&mut a),
+        n: med(&mut b),
+        wall_db: med(&mut c),
+        floor_db: med(&mut d),
+        max_walls: None,
+        sigma_db: default_sigma(),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -125,5 +184,36 @@ mod tests {
         p.max_walls = Some(1);
         assert_eq!(p.rssi(10.0, 1, 0), p.rssi(10.0, 4, 0));
         assert!(PathLoss::PAPER.rssi(10.0, 4, 0) < PathLoss::PAPER.rssi(10.0, 1, 0));
+    }
+
+    #[test]
+    fn stored_model_is_the_median_of_ap_tags() {
+        let xml = r#"<osm version="0.6">
+  <node id="1" lat="31.0" lon="121.0"/><node id="2" lat="31.0001" lon="121.0"/>
+  <node id="3" lat="31.0001" lon="121.0001"/><node id="4" lat="31.0" lon="121.0001"/>
+  <way id="10"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>
+    <tag k="osmAG:type" v="area"/><tag k="osmAG:areaType" v="room"/><tag k="level" v="1"/></way>
+  <node id="5" lat="31.00005" lon="121.00005"><tag k="osmAG:node:type" v="AP"/>
+    <tag k="osmAG:WiFi:AP:level" v="1"/><tag k="osmAG:WiFi:BSSID" v="02:00:00:00:00:01"/>
+    <tag k="wifiloc:model:rssi0" v="-40"/><tag k="wifiloc:model:n" v="2.0"/>
+    <tag k="wifiloc:model:wall_db" v="4"/><tag k="wifiloc:model:floor_db" v="15"/></node>
+  <node id="6" lat="31.00006" lon="121.00005"><tag k="osmAG:node:type" v="AP"/>
+    <tag k="osmAG:WiFi:AP:level" v="1"/><tag k="osmAG:WiFi:BSSID" v="02:00:00:00:00:11"/>
+    <tag k="wifiloc:model:rssi0" v="-30"/><tag k="wifiloc:model:n" v="3.0"/>
+    <tag k="wifiloc:model:wall_db" v="6"/><tag k="wifiloc:model:floor_db" v="25"/></node>
+  <node id="7" lat="31.00007" lon="121.00005"><tag k="osmAG:node:type" v="AP"/>
+    <tag k="osmAG:WiFi:AP:level" v="1"/><tag k="osmAG:WiFi:BSSID" v="02:00:00:00:00:21"/>
+    <tag k="wifiloc:model:rssi0" v="-35"/><tag k="wifiloc:model:n" v="2.5"/>
+    <tag k="wifiloc:model:wall_db" v="5"/><tag k="wifiloc:model:floor_db" v="20"/></node>
+</osm>"#;
+        let map = osmag::Map::from_xml(xml, "t.osm", &osmag::MapOptions::default()).unwrap();
+        let m = stored_model(&map).unwrap();
+        assert_eq!(
+            (m.rssi0, m.n, m.wall_db, m.floor_db),
+            (-35.0, 2.5, 5.0, 20.0)
+        );
+        let bare = xml.replace("wifiloc:model:n", "other");
+        let map = osmag::Map::from_xml(&bare, "t.osm", &osmag::MapOptions::default()).unwrap();
+        assert_eq!(stored_model(&map), None);
     }
 }

@@ -9,6 +9,8 @@
 //! the floor (its mass per level), the position (posterior mean near the mode) and the
 //! covariance. Nothing of the test data is used: calibration reads the survey only.
 
+use std::sync::Arc;
+
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -48,24 +50,31 @@ pub struct RadioMapOptions {
     pub band: BandFilter,
     /// Minimum distinct APs for a fix.
     pub min_aps: u32,
+    /// Model used when the survey is too small to fit one: normally the model `map-aps` stored
+    /// in the AP map (`locate::model::stored_model`); `None` = a generic indoor model.
+    #[serde(default)]
+    pub fallback_model: Option<PathLoss>,
 }
 
+/// Defaults chosen by 10-fold blocked cross-validation on the survey (`wifiloc eval --cv 10`),
+/// never on test points.
 impl Default for RadioMapOptions {
     fn default() -> Self {
         RadioMapOptions {
             cell_m: 1.0,
-            max_range_m: 80.0,
+            max_range_m: 250.0,
             kernel_m: 2.5,
             prior_weight: 1.0,
             offset_shrink: 10.0,
-            max_walls: Some(1),
-            loss_scale: 2.5,
+            max_walls: None,
+            loss_scale: 4.0,
             temper: 0.5,
-            mean_radius_m: 6.0,
+            mean_radius_m: 10.0,
             survey_correction: true,
             miss_threshold_dbm: None,
             band: BandFilter::G5,
             min_aps: 3,
+            fallback_model: None,
         }
     }
 }
@@ -182,7 +191,12 @@ pub fn calibrate<G: Geometry + ?Sized>(
             }
             // Tiny ridge keeps unidentifiable terms (no walls / no floors seen) at their prior.
             let prior = [-40.0, 2.0, 5.0, 15.0];
-            let ridge = [1e-6, 1e-6, if has_wall { 1e-6 } else { 1.0 }, if has_floor { 1e-6 } else { 1.0 }];
+            let ridge = [
+                1e-6,
+                1e-6,
+                if has_wall { 1e-6 } else { 1.0 },
+                if has_floor { 1e-6 } else { 1.0 },
+            ];
             for i in 0..4 {
                 a[(i, i)] += ridge[i];
                 b[i] += ridge[i] * prior[i];
@@ -234,34 +248,52 @@ struct LevelGrid {
 }
 
 /// The radio map: walkable cells of all levels and each AP's expected RSSI there.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct RadioMap {
     opts: RadioMapOptions,
     calib: Calibration,
     grids: Vec<LevelGrid>,
-    cell_xy: Vec<P2>,
-    cell_level: Vec<i32>,
+    // Shared so a clone (one per Localizer) costs a reference count, not megabytes.
+    cell_xy: Arc<Vec<P2>>,
+    cell_level: Arc<Vec<i32>>,
     /// AP-major expected RSSI, dBm; NaN = out of range.
-    mean: Vec<f32>,
+    mean: Arc<Vec<f32>>,
     n_aps: usize,
+}
+
+impl std::fmt::Debug for RadioMap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RadioMap")
+            .field("cells", &self.cell_xy.len())
+            .field("aps", &self.n_aps)
+            .field("calibration", &self.calib.model)
+            .field("opts", &self.opts)
+            .finish()
+    }
 }
 
 impl RadioMap {
     /// Builds the map: calibrates on `survey` (may be empty: then a generic model), predicts
     /// every AP at every walkable cell, and adds the survey correction.
-    pub fn build(site: &SiteIndex, index: &ApIndex, survey: &Survey, opts: RadioMapOptions) -> RadioMap {
+    pub fn build(
+        site: &SiteIndex,
+        index: &ApIndex,
+        survey: &Survey,
+        opts: RadioMapOptions,
+    ) -> RadioMap {
         let (mut calib, raw) = calibrate(site, index, survey, &opts);
         if calib.pairs < 20 {
-            // Too little survey to trust a fit: the refit the issue reports for this kind of
-            // building (RSSI0 ≈ −38 dBm, n ≈ 1.9, one blocked link ≈ 11 dB, floor ≈ 25 dB).
-            calib.model = PathLoss {
+            // Too little survey to trust a fit: the model the offline phase stored in the map,
+            // else a generic indoor model (the refit reported for the ShanghaiTech building:
+            // RSSI0 ≈ −38 dBm, n ≈ 1.9, one blocked link ≈ 11 dB, floor ≈ 25 dB).
+            calib.model = opts.fallback_model.unwrap_or(PathLoss {
                 rssi0: -38.0,
                 n: 1.9,
                 wall_db: 11.0,
                 floor_db: 25.0,
-                max_walls: opts.max_walls,
+                max_walls: Some(1),
                 sigma_db: 6.0,
-            };
+            });
             calib.offsets = vec![0.0; index.aps().len()];
         }
         let h = opts.cell_m;
@@ -278,7 +310,10 @@ impl RadioMap {
             let mut id = vec![u32::MAX; nx * ny];
             for iy in 0..ny {
                 for ix in 0..nx {
-                    let p = [origin[0] + (ix as f64 + 0.5) * h, origin[1] + (iy as f64 + 0.5) * h];
+                    let p = [
+                        origin[0] + (ix as f64 + 0.5) * h,
+                        origin[1] + (iy as f64 + 0.5) * h,
+                    ];
                     if site.is_indoors(level, p) {
                         id[iy * nx + ix] = cell_xy.len() as u32;
                         cell_xy.push(p);
@@ -315,9 +350,9 @@ impl RadioMap {
             opts,
             calib,
             grids,
-            cell_xy,
-            cell_level,
-            mean,
+            cell_xy: Arc::new(cell_xy),
+            cell_level: Arc::new(cell_level),
+            mean: Arc::new(mean),
             n_aps,
         };
         if opts.survey_correction {
@@ -372,7 +407,7 @@ impl RadioMap {
                     }
                 }
             }
-            let row = &mut self.mean[a * n_cells..(a + 1) * n_cells];
+            let row = &mut Arc::make_mut(&mut self.mean)[a * n_cells..(a + 1) * n_cells];
             for c in 0..n_cells {
                 if den[c] > 0.0 && row[c].is_finite() {
                     row[c] += (num[c] / (den[c] + self.opts.prior_weight)) as f32;
@@ -482,16 +517,15 @@ impl RadioMap {
         let mut sw = 0.0;
         let mut mx = [0.0; 2];
         let mut sxx = [0.0; 3];
-        for c in 0..n_cells {
-            if self.cell_level[c] != level {
+        for ((&p, &lv), &cc) in self.cell_xy.iter().zip(self.cell_level.iter()).zip(&cost) {
+            if lv != level {
                 continue;
             }
-            let p = self.cell_xy[c];
             let d2 = (p[0] - mc[0]).powi(2) + (p[1] - mc[1]).powi(2);
             if d2 > r2 {
                 continue;
             }
-            let wgt = (-(t * f64::from(cost[c] - best_cost))).exp();
+            let wgt = (-(t * f64::from(cc - best_cost))).exp();
             sw += wgt;
             mx[0] += wgt * p[0];
             mx[1] += wgt * p[1];
@@ -502,8 +536,14 @@ impl RadioMap {
         let xy = [mx[0] / sw, mx[1] / sw];
         let h2 = self.opts.cell_m * self.opts.cell_m / 12.0;
         let cov = [
-            [sxx[0] / sw - xy[0] * xy[0] + h2, sxx[1] / sw - xy[0] * xy[1]],
-            [sxx[1] / sw - xy[0] * xy[1], sxx[2] / sw - xy[1] * xy[1] + h2],
+            [
+                sxx[0] / sw - xy[0] * xy[0] + h2,
+                sxx[1] / sw - xy[0] * xy[1],
+            ],
+            [
+                sxx[1] / sw - xy[0] * xy[1],
+                sxx[2] / sw - xy[1] * xy[1] + h2,
+            ],
         ];
         let at = self.cell_at(level, xy).unwrap_or(mode);
         let mut rss = 0.0;
@@ -534,6 +574,13 @@ impl RadioMap {
             residual_db: (rss / obs.len().max(1) as f64).sqrt(),
             counts,
         })
+    }
+
+    /// Expected RSSI of AP `ap` (index into the AP index) at the cell holding `p` on `level`.
+    pub fn predict(&self, ap: usize, level: i32, p: P2) -> Option<f64> {
+        let c = self.cell_at(level, p)?;
+        let m = *self.mean.get(ap * self.cell_xy.len() + c)?;
+        m.is_finite().then_some(f64::from(m))
     }
 
     fn cell_at(&self, level: i32, p: P2) -> Option<usize> {

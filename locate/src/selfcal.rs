@@ -2,8 +2,8 @@
 //! position, alternate between placing the best-heard APs with the current model and refitting
 //! the model (eq. 2–5) against those placements, starting from sane defaults.
 //!
-//! The robust mapper fits one transmit-power offset per radio (with a zero-mean prior), so the
-//! alternation does not drift into "every AP is louder": the refit sees positions only.
+//! The placements run without per-radio transmit-power offsets: with them, a wrong RSSI0 would
+//! be absorbed by every AP's offset instead of being corrected by the refit.
 
 use serde::{Deserialize, Serialize};
 
@@ -29,7 +29,7 @@ pub struct SelfCalOptions {
 impl Default for SelfCalOptions {
     fn default() -> Self {
         SelfCalOptions {
-            iterations: 4,
+            iterations: 8,
             anchors: 30,
             calibration: CalibrationOptions::default(),
             mapping: MapApsOptions::default(),
@@ -76,10 +76,12 @@ pub fn self_calibrate<G: Geometry + ?Sized>(
         i += 1;
         k
     });
-    let mapping = MapApsOptions {
+    // Offsets off: with them, a wrong RSSI0 would be absorbed per AP instead of corrected.
+    let mut mapping = MapApsOptions {
         method: Method::Robust,
         ..opts.mapping.clone()
     };
+    mapping.robust.fit_offsets = false;
     let mut model = start.clone();
     let mut history = Vec::new();
     let mut last: Option<Calibration> = None;

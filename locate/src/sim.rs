@@ -427,10 +427,10 @@ pub fn plan_from_map(map: &osmag::Map) -> FloorPlan {
     let areas = map.areas();
     let mut is_parent = vec![false; areas.len()];
     for a in areas {
-        if let Some(p) = a.parent_index {
-            if p < is_parent.len() {
-                is_parent[p] = true;
-            }
+        if let Some(p) = a.parent_index
+            && p < is_parent.len()
+        {
+            is_parent[p] = true;
         }
     }
     let mut plan = FloorPlan::default();
@@ -471,7 +471,10 @@ pub fn plan_from_map(map: &osmag::Map) -> FloorPlan {
 /// A small two-corridor office building for tests, benchmarks and survey-planning demos: on
 /// each level a 4 m × `rooms`·8 m corridor with `rooms` 8 m × 8 m rooms on each side, each room
 /// entered by a 1.2 m door gap (doors are not walls, as osmAG passages are not).
-pub fn demo_building(levels: &[i32], rooms: usize) -> (FloorPlan, crate::geometry::SegmentGeometry) {
+pub fn demo_building(
+    levels: &[i32],
+    rooms: usize,
+) -> (FloorPlan, crate::geometry::SegmentGeometry) {
     let w = 8.0;
     let len = rooms as f64 * w;
     let mut plan = FloorPlan::default();
@@ -534,6 +537,7 @@ pub fn demo_building(levels: &[i32], rooms: usize) -> (FloorPlan, crate::geometr
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
     use crate::geometry::SegmentGeometry;
@@ -542,7 +546,10 @@ mod tests {
         let areas = vec![
             (1, vec![[0.0, 0.0], [40.0, 0.0], [40.0, 4.0], [0.0, 4.0]]),
             (1, vec![[0.0, 4.0], [10.0, 4.0], [10.0, 14.0], [0.0, 14.0]]),
-            (1, vec![[10.0, 4.0], [20.0, 4.0], [20.0, 14.0], [10.0, 14.0]]),
+            (
+                1,
+                vec![[10.0, 4.0], [20.0, 4.0], [20.0, 14.0], [10.0, 14.0]],
+            ),
         ];
         let g = SegmentGeometry::from_areas(areas.clone(), 3.2);
         let plan = FloorPlan {
@@ -588,7 +595,11 @@ mod tests {
             &SimOptions { seed: 2, ..o },
         );
         assert_ne!(a, c);
-        assert!(a.poses.len() > 100 && a.poses.len() <= 125, "{}", a.poses.len());
+        assert!(
+            a.poses.len() > 100 && a.poses.len() <= 125,
+            "{}",
+            a.poses.len()
+        );
         // The tour enters both rooms.
         assert!(a.poses.iter().any(|p| p.xy[1] > 5.0 && p.xy[0] < 10.0));
         assert!(a.poses.iter().any(|p| p.xy[1] > 5.0 && p.xy[0] > 10.0));

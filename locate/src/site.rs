@@ -76,7 +76,10 @@ pub struct SiteIndex {
 impl std::fmt::Debug for SiteIndex {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SiteIndex")
-            .field("levels", &self.levels.iter().map(|l| l.level).collect::<Vec<_>>())
+            .field(
+                "levels",
+                &self.levels.iter().map(|l| l.level).collect::<Vec<_>>(),
+            )
             .field("floor_height_m", &self.floor_height_m)
             .finish()
     }
@@ -84,7 +87,6 @@ impl std::fmt::Debug for SiteIndex {
 
 const BUCKET_M: f64 = 4.0;
 const EPS: f64 = 1e-9;
-
 
 /// Parameter t along p→q where it properly crosses segment a→b (touching counts).
 fn seg_hit(p: P2, q: P2, a: P2, b: P2) -> Option<f64> {
@@ -270,9 +272,11 @@ impl LevelIndex {
                     continue;
                 }
                 let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-                let outer = outlines
-                    .iter()
-                    .any(|&o| polys[o].edges().any(|(r, s)| segments_touch(a, b, r, s, 1e-3)));
+                let outer = outlines.iter().any(|&o| {
+                    polys[o]
+                        .edges()
+                        .any(|(r, s)| segments_touch(a, b, r, s, 1e-3))
+                });
                 edges.push(Edge { a, b, len, outer });
             }
         }
@@ -294,10 +298,18 @@ impl LevelIndex {
         let mut lists: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
         for (id, e) in edges.iter().enumerate() {
             // Register the edge in every bucket its bounding box covers (edges are short).
-            let cx0 = ((e.a[0].min(e.b[0]) - origin[0]) / BUCKET_M).floor().max(0.0) as usize;
-            let cx1 = ((e.a[0].max(e.b[0]) - origin[0]) / BUCKET_M).floor().max(0.0) as usize;
-            let cy0 = ((e.a[1].min(e.b[1]) - origin[1]) / BUCKET_M).floor().max(0.0) as usize;
-            let cy1 = ((e.a[1].max(e.b[1]) - origin[1]) / BUCKET_M).floor().max(0.0) as usize;
+            let cx0 = ((e.a[0].min(e.b[0]) - origin[0]) / BUCKET_M)
+                .floor()
+                .max(0.0) as usize;
+            let cx1 = ((e.a[0].max(e.b[0]) - origin[0]) / BUCKET_M)
+                .floor()
+                .max(0.0) as usize;
+            let cy0 = ((e.a[1].min(e.b[1]) - origin[1]) / BUCKET_M)
+                .floor()
+                .max(0.0) as usize;
+            let cy1 = ((e.a[1].max(e.b[1]) - origin[1]) / BUCKET_M)
+                .floor()
+                .max(0.0) as usize;
             for cy in cy0..=cy1.min(ny - 1) {
                 for cx in cx0..=cx1.min(nx - 1) {
                     lists[cy * nx + cx].push(id as u32);
@@ -658,6 +670,7 @@ impl Geometry for SiteIndex {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
 
@@ -678,7 +691,11 @@ mod tests {
             let pts = &p.polygon[..p.polygon.len() - 1];
             for i in 0..pts.len() {
                 let (e0, e1) = (pts[i], pts[(i + 1) % pts.len()]);
-                let k = if q(e0) < q(e1) { (q(e0), q(e1)) } else { (q(e1), q(e0)) };
+                let k = if q(e0) < q(e1) {
+                    (q(e0), q(e1))
+                } else {
+                    (q(e1), q(e0))
+                };
                 if seen.insert(k) && seg_hit(a, b, e0, e1).is_some() {
                     n += 1;
                 }
@@ -712,7 +729,10 @@ mod tests {
         assert_eq!(s.outlines_containing(1, [5.0, 5.0]).len(), 1);
         let hit = s.first_hit(1, [5.0, 5.0], [25.0, 5.0]).unwrap();
         assert!((hit.dist_m - 5.0).abs() < 1e-9);
-        assert!(hit.outer, "room wall touching the hall outline counts as outer");
+        assert!(
+            hit.outer,
+            "room wall touching the hall outline counts as outer"
+        );
         assert!(s.is_indoors(2, [1.0, 1.0]) && !s.is_indoors(2, [40.0, 1.0]));
     }
 

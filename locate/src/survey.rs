@@ -195,6 +195,7 @@ pub fn fingerprint_node_xml(id: i64, lat: f64, lon: f64, pose: &Pose) -> String 
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
 
@@ -226,7 +227,10 @@ mod tests {
         let t = fingerprint_tags(&pose);
         assert_eq!(t[0].0, "osmAG:WiFi:BSSID:1");
         assert_eq!(t[1].0, "osmAG:WiFi:BSSID:10");
-        assert!(t.iter().any(|(k, v)| k == "osmAG:WiFi:RSSI:10" && v == "-59.0"));
+        assert!(
+            t.iter()
+                .any(|(k, v)| k == "osmAG:WiFi:RSSI:10" && v == "-59.0")
+        );
         assert_eq!(t.last().unwrap().0, "time_start_ns");
         let xml = fingerprint_node_xml(-5, 31.1, 121.5, &pose);
         assert!(xml.contains("<tag k=\"osmAG:node:type\" v=\"fingerprint\" />"));

@@ -166,6 +166,7 @@ fn stats_of(bssid: MacAddr, freq_mhz: Option<u32>, values: &mut [f64]) -> BssSta
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
 

@@ -2,6 +2,8 @@
 //! data is absent): calibration and AP mapping on the real survey, and the estimator
 //! comparison on simulated surveys over the real building.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -35,8 +37,15 @@ fn real_survey_report() {
     let geom = MapGeometry(&map);
     let raw = survey_from_map(&map);
     let (survey, hyg) = clean(&raw, &HygieneOptions::default());
-    println!("poses {} readings {} hygiene {hyg:?}", survey.poses.len(), raw.reading_count());
-    let known: Vec<KnownAp> = known_aps_from_map(&map).into_iter().filter(|a| a.learn).collect();
+    println!(
+        "poses {} readings {} hygiene {hyg:?}",
+        survey.poses.len(),
+        raw.reading_count()
+    );
+    let known: Vec<KnownAp> = known_aps_from_map(&map)
+        .into_iter()
+        .filter(|a| a.learn)
+        .collect();
     let t1 = Instant::now();
     let cal = calibrate(&survey, &known, &geom, &CalibrationOptions::default()).unwrap();
     println!("calibration ({:?}): {:?}", t1.elapsed(), cal.model.default);
@@ -44,7 +53,10 @@ fn real_survey_report() {
     for (b, st) in &cal.per_band {
         println!("  band {b:?}: {:?} {st:?}", cal.model.for_band(Some(*b)));
     }
-    let exclude: Vec<_> = known.iter().flat_map(|a| a.bssids.iter().map(|b| b.0)).collect();
+    let exclude: Vec<_> = known
+        .iter()
+        .flat_map(|a| a.bssids.iter().map(|b| b.0))
+        .collect();
     let declared: Vec<Vec<_>> = known
         .iter()
         .map(|a| a.bssids.iter().map(|b| b.0).collect())
@@ -84,7 +96,10 @@ fn real_survey_report() {
                 .collect();
             let cal = calibrate(&survey, &others, &geom, &CalibrationOptions::default()).unwrap();
             let declared = vec![known[i].bssids.iter().map(|b| b.0).collect::<Vec<_>>()];
-            let exclude: Vec<_> = others.iter().flat_map(|a| a.bssids.iter().map(|b| b.0)).collect();
+            let exclude: Vec<_> = others
+                .iter()
+                .flat_map(|a| a.bssids.iter().map(|b| b.0))
+                .collect();
             let sub = locate::survey::Survey {
                 poses: survey
                     .poses
@@ -143,10 +158,19 @@ fn simulated_comparison_table() {
     let map = Map::from_file(&dir.join("base_map.osm"), &MapOptions::default()).unwrap();
     let geom = MapGeometry(&map);
     let plan = plan_from_map(&map);
-    println!("plan: {} areas, {} doors", plan.areas.len(), plan.doors.len());
+    println!(
+        "plan: {} areas, {} doors",
+        plan.areas.len(),
+        plan.doors.len()
+    );
     println!("| σ (dB) | method | n | mean | std | p95 | max |");
     println!("|---|---|---|---|---|---|---|");
-    for sigma in [2.0, 4.0, 6.0] {
+    let sigmas: Vec<f64> = std::env::var("SIGMAS")
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or_else(|_| vec![2.0, 4.0, 6.0]);
+    // OFFSETS=1 turns on the robust method's transmit-power offsets (off by default).
+    let offsets = std::env::var("OFFSETS").is_ok();
+    for sigma in sigmas {
         let mut all: Vec<(Method, Vec<f64>)> = vec![
             (Method::Trilateration, vec![]),
             (Method::Paper, vec![]),
@@ -154,7 +178,11 @@ fn simulated_comparison_table() {
         ];
         for seed in [1u64, 2, 3] {
             let aps = place_aps(&plan, 48, 5, 2.0, seed);
-            let truth: Vec<KnownAp> = aps.iter().enumerate().map(|(i, a)| a.known(i as i64)).collect();
+            let truth: Vec<KnownAp> = aps
+                .iter()
+                .enumerate()
+                .map(|(i, a)| a.known(i as i64))
+                .collect();
             let model = sim_truth(sigma);
             let opts = SimOptions {
                 seed,
@@ -167,7 +195,10 @@ fn simulated_comparison_table() {
             // Calibrate from 11 "learn" APs, map the rest.
             let learn = &truth[..11];
             let cal = calibrate(&survey, learn, &geom, &CalibrationOptions::default()).unwrap();
-            let exclude: Vec<_> = learn.iter().flat_map(|a| a.bssids.iter().map(|b| b.0)).collect();
+            let exclude: Vec<_> = learn
+                .iter()
+                .flat_map(|a| a.bssids.iter().map(|b| b.0))
+                .collect();
             for (m, errs) in all.iter_mut() {
                 let res = map_aps(
                     &survey,
@@ -175,9 +206,13 @@ fn simulated_comparison_table() {
                     &geom,
                     &[],
                     &exclude,
-                    &MapApsOptions {
-                        method: *m,
-                        ..Default::default()
+                    &{
+                        let mut o = MapApsOptions {
+                            method: *m,
+                            ..Default::default()
+                        };
+                        o.robust.fit_offsets = offsets;
+                        o
                     },
                     &mut |_, _| {},
                 );
@@ -195,35 +230,6 @@ fn simulated_comparison_table() {
                 s.p95,
                 s.max
             );
-        }
-    }
-}
-
-#[test]
-#[ignore = "debug"]
-fn debug_failures() {
-    let Some(dir) = data_dir() else { return };
-    let map = Map::from_file(&dir.join("base_map.osm"), &MapOptions::default()).unwrap();
-    let geom = MapGeometry(&map);
-    let plan = plan_from_map(&map);
-    let seed = 1;
-    let aps = place_aps(&plan, 48, 5, 2.0, seed);
-    let truth: Vec<KnownAp> = aps.iter().enumerate().map(|(i, a)| a.known(i as i64)).collect();
-    let model = sim_truth(4.0);
-    let survey = simulate(&plan, &geom, &aps, &model, &SimOptions { seed, ..SimOptions::default() });
-    let (survey, _) = clean(&survey, &HygieneOptions::default());
-    let cal = calibrate(&survey, &truth[..11], &geom, &CalibrationOptions::default()).unwrap();
-    println!("{:?}", cal.model.default);
-    let res = map_aps(&survey, &cal.model, &geom, &[], &[], &MapApsOptions::default(), &mut |_, _| {});
-    for e in &res.placed {
-        let t = truth.iter().find(|t| t.has(e.group.bssids[0].0)).unwrap();
-        let err = ((e.xy[0] - t.xy[0]).powi(2) + (e.xy[1] - t.xy[1]).powi(2)).sqrt();
-        if err > 8.0 {
-            let obs = locate::apmap::observations(&survey, &e.group);
-            let best = obs.iter().max_by(|a, b| a.rssi.total_cmp(&b.rssi)).unwrap();
-            let near = survey.poses.iter().filter(|p| p.level == t.level).map(|p| ((p.xy[0]-t.xy[0]).powi(2)+(p.xy[1]-t.xy[1]).powi(2)).sqrt()).fold(f64::INFINITY, f64::min);
-            println!("err {err:.1} est {:?} L{} truth {:?} L{} obs {} best {:.0} at {:?} L{} nearest pose {near:.1} resid {:.1} off {:?} indoors_truth {}",
-                e.xy, e.level, t.xy, t.level, obs.len(), best.rssi, best.xy, best.level, e.residual_db, e.offsets_db, locate::geometry::Geometry::is_indoors(&geom, t.level, t.xy));
         }
     }
 }

@@ -1,6 +1,8 @@
 //! Offline phase on simulated surveys over a hand-made building: calibration recovers the
 //! simulator's parameters, and our AP mapper beats the paper's.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use locate::apeval::{ErrorStats, ap_errors};
 use locate::apmap::{MapApsOptions, Method, map_aps};
 use locate::calibrate::{CalibrationOptions, calibrate};
@@ -32,7 +34,11 @@ fn run(sigma: f64, seed: u64, aps_n: usize, poses: usize) -> Vec<(Method, ErrorS
     let model = truth_model();
     let survey = simulate(&plan, &geom, &aps, &model, &opts);
     let (survey, _) = clean(&survey, &HygieneOptions::default());
-    let truth: Vec<KnownAp> = aps.iter().enumerate().map(|(i, a)| a.known(i as i64)).collect();
+    let truth: Vec<KnownAp> = aps
+        .iter()
+        .enumerate()
+        .map(|(i, a)| a.known(i as i64))
+        .collect();
     let cal = calibrate(&survey, &truth, &geom, &CalibrationOptions::default()).unwrap();
     let mut out = Vec::new();
     for m in [Method::Trilateration, Method::Paper, Method::Robust] {

@@ -1,5 +1,6 @@
 //! Online phase on a small synthetic two-floor building: known-position scans are recovered,
 //! no-fix reasons are right, and bogus readings are rejected and counted.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use locate::geometry::{P2, link};
 use locate::localize::{
@@ -28,11 +29,32 @@ fn building() -> SiteIndex {
     let mut p = Vec::new();
     for level in [1, 2] {
         p.push(rect(level, &format!("F{level}"), 0.0, 0.0, 40.0, 16.0));
-        p.push(rect(level, &format!("F{level}-corridor"), 0.0, 6.0, 40.0, 10.0));
+        p.push(rect(
+            level,
+            &format!("F{level}-corridor"),
+            0.0,
+            6.0,
+            40.0,
+            10.0,
+        ));
         for i in 0..4 {
             let x = 10.0 * i as f64;
-            p.push(rect(level, &format!("F{level}-S{i}"), x, 0.0, x + 10.0, 6.0));
-            p.push(rect(level, &format!("F{level}-N{i}"), x, 10.0, x + 10.0, 16.0));
+            p.push(rect(
+                level,
+                &format!("F{level}-S{i}"),
+                x,
+                0.0,
+                x + 10.0,
+                6.0,
+            ));
+            p.push(rect(
+                level,
+                &format!("F{level}-N{i}"),
+                x,
+                10.0,
+                x + 10.0,
+                16.0,
+            ));
         }
     }
     SiteIndex::new(&p, 3.2)
@@ -73,9 +95,9 @@ fn truth_model() -> PathLoss {
     PathLoss {
         rssi0: -38.0,
         n: 1.9,
-        wall_db: 8.0,
+        wall_db: 5.0,
         floor_db: 20.0,
-        max_walls: Some(1),
+        max_walls: None,
         sigma_db: 3.0,
     }
 }
@@ -162,7 +184,12 @@ fn noise_free_scans_are_recovered_within_1_5_m() {
     let site = building();
     let aps = aps();
     let index = ApIndex::new(aps.clone());
-    let radio = RadioMap::build(&site, &index, &survey(&site, &aps, 1), RadioMapOptions::default());
+    let radio = RadioMap::build(
+        &site,
+        &index,
+        &survey(&site, &aps, 1),
+        RadioMapOptions::default(),
+    );
     let cal = radio.calibration().model;
     assert!((cal.rssi0 - -38.0).abs() < 2.0, "rssi0 {}", cal.rssi0);
     assert!((cal.n - 1.9).abs() < 0.2, "n {}", cal.n);
@@ -173,9 +200,17 @@ fn noise_free_scans_are_recovered_within_1_5_m() {
         let f = loc.solve(&w).expect("fix");
         let e = dist(f.xy, [x, y]);
         assert_eq!(f.level, level, "floor at ({x}, {y})");
-        assert!(e < 1.5, "error {e:.2} m at ({x}, {y}, {level}): fix {:?}", f.xy);
+        assert!(
+            e < 1.5,
+            "error {e:.2} m at ({x}, {y}, {level}): fix {:?}",
+            f.xy
+        );
         assert!(f.floor_confidence > 0.9);
-        assert!(f.area.as_deref().is_some_and(|a| a.starts_with(&format!("F{level}"))));
+        assert!(
+            f.area
+                .as_deref()
+                .is_some_and(|a| a.starts_with(&format!("F{level}")))
+        );
         assert!(f.aps_used.len() >= 3);
         assert!(f.residual_db.is_finite());
         assert!(f.cov[0][0] > 0.0 && f.cov[1][1] > 0.0);
@@ -187,7 +222,12 @@ fn noisy_scans_have_small_mean_error_and_sane_covariance() {
     let site = building();
     let aps = aps();
     let index = ApIndex::new(aps.clone());
-    let radio = RadioMap::build(&site, &index, &survey(&site, &aps, 2), RadioMapOptions::default());
+    let radio = RadioMap::build(
+        &site,
+        &index,
+        &survey(&site, &aps, 2),
+        RadioMapOptions::default(),
+    );
     let loc = Localizer::new(&site, index, radio);
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     let n = Normal::new(0.0, 4.0).unwrap();
@@ -216,14 +256,16 @@ fn fewer_than_three_aps_is_no_fix() {
     let site = building();
     let aps = aps();
     let index = ApIndex::new(aps.clone());
-    let radio = RadioMap::build(&site, &index, &Survey::default(), RadioMapOptions::default());
+    let radio = RadioMap::build(
+        &site,
+        &index,
+        &Survey::default(),
+        RadioMapOptions::default(),
+    );
     let loc = Localizer::new(&site, index, radio);
     let all = readings_at(&site, &aps, [12.0, 8.0], 1, || 0.0);
     // Keep only the BSSIDs of two APs (several BSSIDs each: still two APs).
-    let two: Vec<Reading> = all
-        .into_iter()
-        .filter(|r| r.bssid.0[4] < 2)
-        .collect();
+    let two: Vec<Reading> = all.into_iter().filter(|r| r.bssid.0[4] < 2).collect();
     assert!(two.len() > 2);
     for m in [Method::Robust, Method::Paper] {
         let e = loc
@@ -244,7 +286,12 @@ fn fewer_than_three_aps_is_no_fix() {
 fn only_unknown_bssids_is_no_fix() {
     let site = building();
     let index = ApIndex::new(aps());
-    let radio = RadioMap::build(&site, &index, &Survey::default(), RadioMapOptions::default());
+    let radio = RadioMap::build(
+        &site,
+        &index,
+        &Survey::default(),
+        RadioMapOptions::default(),
+    );
     let loc = Localizer::new(&site, index, radio);
     let w = Window::from_readings(
         (0..6).map(|i| RawReading {
@@ -256,12 +303,17 @@ fn only_unknown_bssids_is_no_fix() {
         &WindowOptions::default(),
     );
     for m in [Method::Robust, Method::Paper, Method::Centroid] {
-        let e = loc.solve_with(m, &w, &Oracle::default()).expect_err("no fix");
+        let e = loc
+            .solve_with(m, &w, &Oracle::default())
+            .expect_err("no fix");
         assert_eq!(e.reason, NoFixReason::OnlyUnknown { heard: 6 }, "{m:?}");
         assert_eq!(e.counts.unknown, 6);
     }
     let empty = Window::default();
-    assert_eq!(loc.solve(&empty).unwrap_err().reason, NoFixReason::EmptyWindow);
+    assert_eq!(
+        loc.solve(&empty).unwrap_err().reason,
+        NoFixReason::EmptyWindow
+    );
 }
 
 #[derive(serde::Deserialize)]
@@ -273,11 +325,17 @@ struct BogusFixture {
 
 #[test]
 fn bogus_readings_are_rejected_counted_and_harmless() {
-    let fx: BogusFixture = serde_json::from_str(include_str!("fixtures/bogus_window.json")).unwrap();
+    let fx: BogusFixture =
+        serde_json::from_str(include_str!("fixtures/bogus_window.json")).unwrap();
     let site = building();
     let aps = aps();
     let index = ApIndex::new(aps.clone());
-    let radio = RadioMap::build(&site, &index, &survey(&site, &aps, 3), RadioMapOptions::default());
+    let radio = RadioMap::build(
+        &site,
+        &index,
+        &survey(&site, &aps, 3),
+        RadioMapOptions::default(),
+    );
     let loc = Localizer::new(&site, index, radio);
     let good = readings_at(&site, &aps, fx.truth, fx.level, || 0.0);
     let clean = window_of(&good);

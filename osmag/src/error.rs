@@ -132,6 +132,8 @@ pub enum WarningKind {
     SelfIntersecting,
     /// Passage does not have exactly two nodes; its first and last node are used.
     PassageShape,
+    /// Two passages on one level use the same two nodes (one door, two room pairs).
+    DuplicatePassage,
     /// Passage does not lie on any wall, so no door was cut.
     PassageNotOnWall,
     /// A tag value could not be parsed (MAC, RSSI, number); the value is ignored.

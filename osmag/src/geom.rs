@@ -141,6 +141,52 @@ pub fn segment_hits_box(a: [f64; 2], b: [f64; 2], lo: [f64; 2], hi: [f64; 2]) ->
     true
 }
 
+/// A query segment prepared for many box tests (reciprocal direction computed once).
+#[derive(Debug, Clone, Copy)]
+pub struct SegmentProbe {
+    a: [f64; 2],
+    d: [f64; 2],
+    inv: [f64; 2],
+}
+
+impl SegmentProbe {
+    /// Prepares a→b.
+    pub fn new(a: [f64; 2], b: [f64; 2]) -> SegmentProbe {
+        let d = [b[0] - a[0], b[1] - a[1]];
+        SegmentProbe {
+            a,
+            d,
+            inv: [1.0 / d[0], 1.0 / d[1]],
+        }
+    }
+
+    /// Same answer as [`segment_hits_box`], without divisions.
+    #[inline]
+    pub fn hits_box(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
+        let mut t0 = 0.0_f64;
+        let mut t1 = 1.0_f64;
+        for k in 0..2 {
+            if self.d[k] == 0.0 {
+                if self.a[k] < lo[k] || self.a[k] > hi[k] {
+                    return false;
+                }
+            } else {
+                let mut ta = (lo[k] - self.a[k]) * self.inv[k];
+                let mut tb = (hi[k] - self.a[k]) * self.inv[k];
+                if ta > tb {
+                    std::mem::swap(&mut ta, &mut tb);
+                }
+                t0 = t0.max(ta);
+                t1 = t1.min(tb);
+                if t0 > t1 {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,5 +246,31 @@ mod tests {
             [0.0, 0.0],
             [2.0, 2.0]
         ));
+        // The prepared probe agrees with the plain slab test, axis-parallel cases included.
+        let boxes = [
+            ([0.0, 0.0], [2.0, 2.0]),
+            ([1.0, 1.0], [1.0, 3.0]),
+            ([-1.0, 0.5], [0.0, 0.5]),
+        ];
+        let segs = [
+            ([-1.0, 1.0], [3.0, 1.0]),
+            ([1.0, -1.0], [1.0, 4.0]),
+            ([-2.0, -2.0], [3.0, 3.0]),
+            ([-1.0, 0.5], [-1.0, 0.5]),
+            ([5.0, 5.0], [6.0, 7.0]),
+        ];
+        let mut hits = 0;
+        for (lo, hi) in boxes {
+            for (a, b) in segs {
+                let h = segment_hits_box(a, b, lo, hi);
+                assert_eq!(
+                    SegmentProbe::new(a, b).hits_box(lo, hi),
+                    h,
+                    "{a:?}→{b:?} {lo:?}"
+                );
+                hits += usize::from(h);
+            }
+        }
+        assert!(hits >= 5, "{hits}");
     }
 }

@@ -49,6 +49,7 @@ pub struct NewAccessPoint {
 }
 
 /// A Bvh over segments or boxes plus what each leaf is.
+#[derive(Clone)]
 struct Index {
     bvh: Option<Bvh>,
 }
@@ -83,9 +84,10 @@ impl Index {
     /// Calls `f` with every leaf whose box the segment a→b touches.
     fn segment(&self, a: [f64; 2], b: [f64; 2], mut f: impl FnMut(usize)) {
         if let Some(bvh) = &self.bvh {
+            let probe = geom::SegmentProbe::new(a, b);
             for leaf in bvh.leaves(|node| {
                 let (lo, hi) = (node.mins(), node.maxs());
-                geom::segment_hits_box(a, b, [lo.x, lo.y], [hi.x, hi.y])
+                probe.hits_box([lo.x, lo.y], [hi.x, hi.y])
             }) {
                 f(leaf as usize);
             }
@@ -106,6 +108,7 @@ impl Index {
 }
 
 /// Per-level geometry and indexes.
+#[derive(Clone)]
 struct LevelData {
     level: i32,
     /// Range of this level's walls in `Map::walls`.
@@ -118,6 +121,7 @@ struct LevelData {
 }
 
 /// A loaded osmAG map: the raw document plus typed views, walls and indexes; immutable.
+#[derive(Clone)]
 pub struct Map {
     doc: Document,
     source: String,

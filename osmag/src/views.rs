@@ -634,6 +634,25 @@ pub(crate) fn build_passages(
                 .map(|n| frame.to_local(n.lat, n.lon))
                 .unwrap_or([f64::NAN, f64::NAN])
         };
+        if let Some(other) = out.iter().find(|o: &&Passage| {
+            o.level == level && (o.node_ids == [first, last] || o.node_ids == [last, first])
+        }) {
+            warn(
+                warnings,
+                w.id,
+                line,
+                WarningKind::DuplicatePassage,
+                format!(
+                    "passage way {} ({} → {}) uses the same two nodes as passage way {} ({} → {}); both kept",
+                    w.id,
+                    w.elem.tag("osmAG:from").unwrap_or("?"),
+                    w.elem.tag("osmAG:to").unwrap_or("?"),
+                    other.way_id,
+                    other.from.as_deref().unwrap_or("?"),
+                    other.to.as_deref().unwrap_or("?"),
+                ),
+            );
+        }
         out.push(Passage {
             way_id: w.id,
             level,

@@ -200,7 +200,7 @@ pub(crate) fn build_level_walls(
             prev = w;
         }
     }
-    let mut out: Vec<Piece> = pieces
+    let out: Vec<Piece> = pieces
         .into_iter()
         .map(|(u, v, areas)| Piece {
             a: vt.pts[u],
@@ -208,61 +208,131 @@ pub(crate) fn build_level_walls(
             areas,
         })
         .collect();
-    // 4. door cuts.
-    for p in passages {
-        let (pa, pb) = (p.a, p.b);
-        let len = geom::dist(pa, pb);
-        if !(len.is_finite() && len > SNAP_M) {
-            warnings.push(MapWarning {
-                element_id: p.way_id,
-                line: p.line,
-                kind: WarningKind::PassageNotOnWall,
-                message: format!(
-                    "passage way {} is shorter than {SNAP_M} m; no door cut",
-                    p.way_id
+    // 4. door cuts: each piece looks up the passages near it (Bvh over passage boxes), cuts
+    // the union of their extents, and keeps what is left.
+    cut_doors(out, passages, warnings)
+}
+
+/// Subtracts door openings from wall pieces; warns about passages that cut nothing.
+fn cut_doors(
+    pieces: Vec<Piece>,
+    passages: &[&Passage],
+    warnings: &mut Vec<MapWarning>,
+) -> Vec<Piece> {
+    use parry2d_f64::bounding_volume::Aabb;
+    use parry2d_f64::math::Vector;
+    use parry2d_f64::partitioning::{Bvh, BvhBuildStrategy};
+
+    let usable: Vec<&Passage> = passages
+        .iter()
+        .copied()
+        .filter(|p| {
+            let ok = geom::dist(p.a, p.b) > SNAP_M;
+            if !ok {
+                warnings.push(MapWarning {
+                    element_id: p.way_id,
+                    line: p.line,
+                    kind: WarningKind::PassageNotOnWall,
+                    message: format!(
+                        "passage way {} is shorter than {SNAP_M} m; no door cut",
+                        p.way_id
+                    ),
+                });
+            }
+            ok
+        })
+        .collect();
+    if usable.is_empty() {
+        return pieces;
+    }
+    let boxes: Vec<Aabb> = usable
+        .iter()
+        .map(|p| {
+            Aabb::new(
+                Vector::new(
+                    p.a[0].min(p.b[0]) - DOOR_TOL_M,
+                    p.a[1].min(p.b[1]) - DOOR_TOL_M,
                 ),
-            });
+                Vector::new(
+                    p.a[0].max(p.b[0]) + DOOR_TOL_M,
+                    p.a[1].max(p.b[1]) + DOOR_TOL_M,
+                ),
+            )
+        })
+        .collect();
+    let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &boxes);
+    let mut used = vec![false; usable.len()];
+    let mut out = Vec::with_capacity(pieces.len());
+    let mut cuts: Vec<(f64, f64)> = Vec::new();
+    for piece in pieces {
+        let len = geom::dist(piece.a, piece.b);
+        let bx = Aabb::new(
+            Vector::new(piece.a[0].min(piece.b[0]), piece.a[1].min(piece.b[1])),
+            Vector::new(piece.a[0].max(piece.b[0]), piece.a[1].max(piece.b[1])),
+        );
+        cuts.clear();
+        for j in bvh.intersect_aabb(&bx) {
+            let Some(p) = usable.get(j as usize) else {
+                continue;
+            };
+            // Collinear within tolerance: the shorter segment's ends lie on the longer's line.
+            let plen = geom::dist(p.a, p.b);
+            let on_line = if plen <= len {
+                geom::project(piece.a, piece.b, p.a).1 <= DOOR_TOL_M
+                    && geom::project(piece.a, piece.b, p.b).1 <= DOOR_TOL_M
+            } else {
+                geom::project(p.a, p.b, piece.a).1 <= DOOR_TOL_M
+                    && geom::project(p.a, p.b, piece.b).1 <= DOOR_TOL_M
+            };
+            if !on_line {
+                continue;
+            }
+            let (sa, sb) = (
+                geom::project(piece.a, piece.b, p.a).0,
+                geom::project(piece.a, piece.b, p.b).0,
+            );
+            let (lo, hi) = (sa.min(sb).max(0.0), sa.max(sb).min(1.0));
+            if (hi - lo) * len > SNAP_M {
+                cuts.push((lo, hi));
+                used[j as usize] = true;
+            }
+        }
+        if cuts.is_empty() {
+            out.push(piece);
             continue;
         }
-        let mut cut_any = false;
-        let mut next: Vec<Piece> = Vec::with_capacity(out.len() + 2);
-        for piece in out.drain(..) {
-            let (ta, oa) = geom::project(pa, pb, piece.a);
-            let (tb, ob) = geom::project(pa, pb, piece.b);
-            if oa > DOOR_TOL_M || ob > DOOR_TOL_M {
-                next.push(piece);
-                continue;
-            }
-            let (lo, hi) = (ta.min(tb), ta.max(tb));
-            let (ov_lo, ov_hi) = (lo.max(0.0), hi.min(1.0));
-            if (ov_hi - ov_lo) * len <= SNAP_M {
-                next.push(piece);
-                continue;
-            }
-            cut_any = true;
-            // Keep the parts of the piece outside [0, 1] of the passage, oriented as the piece.
-            let (start, end) = if ta <= tb {
-                (piece.a, piece.b)
-            } else {
-                (piece.b, piece.a)
-            };
-            if (ov_lo - lo) * len > SNAP_M {
-                next.push(Piece {
-                    a: start,
-                    b: geom::lerp(pa, pb, ov_lo),
+        cuts.sort_by(|x, y| x.0.total_cmp(&y.0));
+        // Walk [0, 1] keeping the gaps between the (merged) cut intervals.
+        let mut t = 0.0_f64;
+        let keep = |from: f64, to: f64, out: &mut Vec<Piece>| {
+            if (to - from) * len > SNAP_M {
+                let a = if from <= 0.0 {
+                    piece.a
+                } else {
+                    geom::lerp(piece.a, piece.b, from)
+                };
+                let b = if to >= 1.0 {
+                    piece.b
+                } else {
+                    geom::lerp(piece.a, piece.b, to)
+                };
+                out.push(Piece {
+                    a,
+                    b,
                     areas: piece.areas.clone(),
                 });
             }
-            if (hi - ov_hi) * len > SNAP_M {
-                next.push(Piece {
-                    a: geom::lerp(pa, pb, ov_hi),
-                    b: end,
-                    areas: piece.areas.clone(),
-                });
+        };
+        for &(lo, hi) in &cuts {
+            if lo > t {
+                keep(t, lo, &mut out);
             }
+            t = t.max(hi);
         }
-        out = next;
-        if !cut_any {
+        keep(t, 1.0, &mut out);
+    }
+    for (p, used) in usable.iter().zip(used) {
+        if !used {
             warnings.push(MapWarning {
                 element_id: p.way_id,
                 line: p.line,

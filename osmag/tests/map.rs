@@ -490,3 +490,80 @@ fn errors_name_file_position_and_element() {
         "{err}"
     );
 }
+
+/// Builds an osmAG map from design coordinates (metres) with the fixture's lat/lon scale.
+/// A way of a design map: id, node refs, tags.
+type DesignWay<'a> = (i64, &'a [i64], &'a [(&'a str, &'a str)]);
+
+fn design_map(nodes: &[(i64, f64, f64)], ways: &[DesignWay<'_>]) -> Map {
+    let mut s = String::from("<osm version='0.6'>\n");
+    for &(id, x, y) in nodes {
+        let lat = 31.17 + y / 110_872.390_687_104_17;
+        let lon = 121.59 + x / 95_334.417_035_954_47;
+        s += &format!("<node id='{id}' lat='{lat:.12}' lon='{lon:.12}'/>\n");
+    }
+    for (id, refs, tags) in ways {
+        s += &format!("<way id='{id}'>");
+        for r in refs.iter() {
+            s += &format!("<nd ref='{r}'/>");
+        }
+        for (k, v) in tags.iter() {
+            s += &format!("<tag k='{k}' v='{v}'/>");
+        }
+        s += "</way>\n";
+    }
+    s += "</osm>\n";
+    Map::from_xml(&s, "design", &MapOptions::default()).unwrap()
+}
+
+#[test]
+fn overlapping_collinear_edges_and_a_door_in_mid_wall() {
+    // A = [0,4]×[0,3]; B = [4,8]×[-1,3], so B's west edge (4,-1)-(4,3) overlaps A's east edge
+    // (4,0)-(4,3) without being identical. The door's nodes are in neither polygon.
+    let area = [("osmAG:type", "area"), ("level", "0")];
+    let door = [("osmAG:type", "passage"), ("level", "0")];
+    let m = design_map(
+        &[
+            (1, 0.0, 0.0),
+            (2, 4.0, 0.0),
+            (3, 4.0, 3.0),
+            (4, 0.0, 3.0),
+            (5, 4.0, -1.0),
+            (6, 8.0, -1.0),
+            (7, 8.0, 3.0),
+            (8, 4.0, 1.0),
+            (9, 4.0, 2.0),
+        ],
+        &[
+            (10, &[1, 2, 3, 4, 1], &area),
+            (11, &[5, 6, 7, 3, 5], &area),
+            (12, &[8, 9], &door),
+        ],
+    );
+    // A: 4 edges; B: 3 + its west edge split at (4,0) into a shared piece and a lone piece;
+    // the door splits the shared piece in two → 9 walls, 2 of them interior.
+    assert_eq!(m.walls().len(), 9, "{:#?}", m.walls());
+    assert_eq!(m.walls().iter().filter(|w| !w.exterior).count(), 2);
+    assert!(m.warnings().is_empty(), "{:?}", m.warnings());
+    let to = |x: f64, y: f64| {
+        m.frame().to_local(
+            31.17 + y / 110_872.390_687_104_17,
+            121.59 + x / 95_334.417_035_954_47,
+        )
+    };
+    for ((ax, ay), (bx, by), want) in [
+        ((2.0, 1.5), (6.0, 1.5), 0),
+        ((2.0, 0.5), (6.0, 0.5), 1),
+        ((2.0, 2.5), (6.0, 2.5), 1),
+        ((2.0, -0.5), (6.0, -0.5), 1),
+        ((6.0, -2.0), (6.0, 4.0), 2),
+        ((-1.0, 0.5), (9.0, 0.5), 3),
+    ] {
+        let (a, b) = (to(ax, ay), to(bx, by));
+        assert_eq!(m.crossings(0, a, b), want, "({ax},{ay})→({bx},{by})");
+        assert_eq!(m.crossings_brute_force(0, a, b), want);
+    }
+    // Levels may be zero or negative; level_z follows.
+    assert_eq!(m.levels(), &[0]);
+    assert_eq!(m.level_z(0), 0.0);
+}

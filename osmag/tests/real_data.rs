@@ -54,6 +54,14 @@ fn base_map_counts() {
         .filter(|w| w.kind == osmag::WarningKind::PassageNotOnWall)
         .count();
     assert!(not_on_wall <= 5, "{not_on_wall}");
+    // Three doors are listed twice with different room pairs (a data quirk, reported).
+    let dup = m
+        .warnings()
+        .iter()
+        .filter(|w| w.kind == osmag::WarningKind::DuplicatePassage)
+        .map(|w| w.element_id)
+        .collect::<Vec<_>>();
+    assert_eq!(dup, vec![-305356, -305358, -305721]);
 }
 
 #[test]
@@ -175,6 +183,19 @@ fn real_files_round_trip_losslessly() {
         let d2 = osmag::parse_document(&d1.to_xml(), "rewritten").unwrap();
         assert!(d1 == d2, "{name} changed in a round trip");
     }
+}
+
+#[test]
+fn josm_file_is_reproduced_byte_for_byte() {
+    // Our writer uses JOSM's layout, so a JOSM-written file comes back unchanged.
+    let Some(p) = data("base_map.osm") else {
+        return;
+    };
+    let text = std::fs::read_to_string(&p).unwrap();
+    let out = osmag::parse_document(&text, "base_map.osm")
+        .unwrap()
+        .to_xml();
+    assert!(out == text, "base_map.osm is not reproduced exactly");
 }
 
 /// Deterministic pseudo-random numbers (SplitMix64) so failures reproduce.

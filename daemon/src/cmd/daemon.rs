@@ -42,9 +42,9 @@ pub fn run(a: DaemonArgs) -> anyhow::Result<ExitCode> {
     match wifiloc::daemon::run(parts, handle, rx) {
         Ok(()) => Ok(ExitCode::SUCCESS),
         Err(e) => {
+            // One message, wherever the log goes (stderr or the journal).
             tracing::error!("{e}");
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&format!("failed: {e}"))]);
-            eprintln!("wifiloc daemon: {e}");
             Ok(ExitCode::from(1))
         }
     }

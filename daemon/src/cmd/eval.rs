@@ -19,6 +19,14 @@ use locate::window::WindowOptions;
 use osmag::{Map, MapOptions};
 use serde::Serialize;
 
+/// `println!` that reports a closed stdout (e.g. `| head`) as an error instead of panicking.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($t)*)
+    }};
+}
+
 /// Which method `eval` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -85,6 +93,9 @@ pub struct EvalArgs {
     /// Hand the paper's method the building containing the true position (comparison only).
     #[arg(long)]
     pub oracle_building: bool,
+    /// k of the weighted-centroid baseline.
+    #[arg(long, default_value_t = 4)]
+    pub centroid_k: usize,
     /// k of the k-NN baseline.
     #[arg(long, default_value_t = 5)]
     pub knn_k: usize,
@@ -141,7 +152,10 @@ impl Solver {
             }
             None => Survey::default(),
         };
-        let opts = radio_opts(a)?;
+        let mut opts = radio_opts(a)?;
+        if opts.fallback_model.is_none() {
+            opts.fallback_model = locate::model::stored_model(&map);
+        }
         let t = Instant::now();
         let radio = RadioMap::build(&site, &index, &survey, opts);
         tracing::info!(
@@ -352,8 +366,8 @@ fn unreachable_all() -> anyhow::Result<Result<Fix, NoFix>> {
     anyhow::bail!("internal: 'all' is expanded before running")
 }
 
-fn print_table(rows: &[Summary]) {
-    println!(
+fn print_table(rows: &[Summary]) -> std::io::Result<()> {
+    outln!(
         "{:<28} {:>4} {:>9} {:>8} {:>8} {:>8} {:>8} {:>7} {:>6} {:>7} {:>9}",
         "method",
         "n",
@@ -366,9 +380,9 @@ fn print_table(rows: &[Summary]) {
         "nofix",
         "cov95",
         "solve µs"
-    );
+    )?;
     for s in rows {
-        println!(
+        outln!(
             "{:<28} {:>4} {:>9.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>6.1}% {:>6} {:>6.0}% {:>9.1}",
             s.method,
             s.n,
@@ -381,8 +395,9 @@ fn print_table(rows: &[Summary]) {
             s.no_fix,
             100.0 * s.coverage95,
             s.median_solve_us
-        );
+        )?;
     }
+    Ok(())
 }
 
 /// Writes JSON lines atomically (temp file + rename).
@@ -520,9 +535,9 @@ fn run_cv(solver: &Solver, k: usize, a: &EvalArgs) -> anyhow::Result<ExitCode> {
     }
     let s = summarize(&format!("robust, {k}-fold survey CV"), &all);
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
+        outln!("{}", serde_json::to_string_pretty(&s)?)?;
     } else {
-        print_table(&[s]);
+        print_table(&[s])?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -531,13 +546,11 @@ fn run_sim(solver: &Solver, a: &EvalArgs) -> anyhow::Result<ExitCode> {
     use locate::model::{PathLoss, SignalModel};
     use locate::sim::{SimOptions, place_aps, plan_from_map, simulate};
     let plan = plan_from_map(&solver.map);
+    // Truth: the model the real survey calibration found (or a generic one without survey),
+    // with the requested shadowing σ.
     let truth = PathLoss {
-        rssi0: -38.0,
-        n: 1.9,
-        wall_db: 6.0,
-        floor_db: 20.0,
-        max_walls: None,
         sigma_db: a.sim_sigma,
+        ..solver.radio.calibration().model
     };
     let model = SignalModel::single(truth);
     let sim_aps = place_aps(&plan, solver.index.aps().len(), 5, 3.0, a.sim_seed);
@@ -578,6 +591,27 @@ fn run_sim(solver: &Solver, a: &EvalArgs) -> anyhow::Result<ExitCode> {
     let opts = radio_opts(&a.solver)?;
     let radio = RadioMap::build(&solver.site, &index, &survey, opts);
     let res = locate_all(&solver.site, &index, &radio, &test);
+    {
+        let wopts = WindowOptions::default();
+        let mut obs = Vec::new();
+        for (pose, r) in test.poses.iter().zip(&res).take(6) {
+            let w = pose_window(&pose.readings, &wopts);
+            index.observe(&w, opts.band, &mut obs);
+            let xy = r.xy.unwrap_or(pose.xy);
+            let lv = r.level.unwrap_or(pose.level);
+            let rows: Vec<(f64, Option<f64>, Option<f64>)> = obs
+                .iter()
+                .map(|o| {
+                    (
+                        o.rssi_dbm,
+                        radio.predict(o.ap, pose.level, pose.xy).map(|v| v.round()),
+                        radio.predict(o.ap, lv, xy).map(|v| v.round()),
+                    )
+                })
+                .collect();
+            tracing::debug!(truth = ?pose.xy, tl = pose.level, fix = ?xy, fl = lv, ?rows, "sim point (measured, at truth, at fix)");
+        }
+    }
     // Cramér–Rao bound for the same geometry: the APs each fix used, the true model.
     let mut crb = Vec::new();
     let wopts = WindowOptions::default();
@@ -617,29 +651,30 @@ fn run_sim(solver: &Solver, a: &EvalArgs) -> anyhow::Result<ExitCode> {
             .collect::<Vec<_>>()
     });
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
                 "robust": s, "centroid": c, "crb_rmse_m": crb_rmse,
                 "rmse_over_crb": s.rmse_m / crb_rmse,
                 "calibration": radio.calibration().model,
             }))?
-        );
+        )?;
     } else {
-        println!(
-            "simulation: {} APs, {} survey poses, {} test poses, σ = {} dB; fitted {:?}",
+        outln!(
+            "simulation: {} APs, {} survey poses, {} test poses, σ = {} dB\n  truth  {:?}\n  fitted {:?}",
             index.aps().len(),
             survey.poses.len(),
             test.poses.len(),
             a.sim_sigma,
+            truth,
             radio.calibration().model
-        );
-        print_table(&[s.clone(), c]);
-        println!(
+        )?;
+        print_table(&[s.clone(), c])?;
+        outln!(
             "Cramér–Rao bound (RMSE, same geometry and APs): {:.2} m; ours RMSE / CRB = {:.2}",
             crb_rmse,
             s.rmse_m / crb_rmse
-        );
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -687,7 +722,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
         }
         _ => None,
     };
-    let loc = solver.localizer();
+    let mut loc = solver.localizer();
+    loc.centroid.k = a.centroid_k;
     let runs: Vec<(String, MethodArg, bool, bool)> = if a.method == MethodArg::All {
         let mut v = vec![
             (
@@ -722,7 +758,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
                 (false, true) => "paper (oracle building)",
                 (false, false) => "paper (no hints)",
             },
-            MethodArg::Centroid => "centroid (k=4)",
+            MethodArg::Centroid => "centroid",
             MethodArg::Knn => "knn",
             _ => "robust (ours)",
         };
@@ -745,12 +781,12 @@ pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
     }
     if a.json {
         if summaries.len() == 1 {
-            println!("{}", serde_json::to_string_pretty(&summaries[0])?);
+            outln!("{}", serde_json::to_string_pretty(&summaries[0])?)?;
         } else {
-            println!("{}", serde_json::to_string_pretty(&summaries)?);
+            outln!("{}", serde_json::to_string_pretty(&summaries)?)?;
         }
     } else {
-        println!(
+        outln!(
             "{} test points from {} against {} ({} APs){}",
             test.poses.len(),
             test_path.display(),
@@ -760,15 +796,15 @@ pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
                 Some(s) => format!(", survey {}", s.display()),
                 None => String::new(),
             }
-        );
+        )?;
         if let Some(db) = &knn_db {
-            println!(
+            outln!(
                 "knn database: {} fingerprints × {} BSSIDs",
                 db.len(),
                 db.columns()
-            );
+            )?;
         }
-        print_table(&summaries);
+        print_table(&summaries)?;
     }
     Ok(ExitCode::SUCCESS)
 }

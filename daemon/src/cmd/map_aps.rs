@@ -9,7 +9,8 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use locate::apeval::{ErrorStats, ap_errors};
 use locate::apmap::{
-    ApEstimate, MapApsOptions, Mapping, Method, Skipped, estimate_group, group_bssids,
+    ApEstimate, ApGroup, MapApsOptions, Mapping, Method, Observation, Skipped, estimate_observed,
+    group_bssids, observations_all,
 };
 use locate::calibrate::{Calibration, CalibrationOptions, calibrate};
 use locate::geometry::MapGeometry;
@@ -275,21 +276,26 @@ fn run_mapping(
     } else {
         None
     };
+    let all = observations_all(&s.survey, &groups);
+    let work: Vec<(&ApGroup, &Vec<Observation>)> = groups.iter().zip(&all).collect();
     let jobs = jobs.clamp(1, groups.len().max(1));
-    let chunk = groups.len().div_ceil(jobs).max(1);
+    // Interleaved chunks, so each thread gets a similar mix of big and small APs.
+    let parts: Vec<Vec<(&ApGroup, &Vec<Observation>)>> = (0..jobs)
+        .map(|j| work.iter().skip(j).step_by(jobs).copied().collect())
+        .collect();
     let results: Vec<Vec<Result<ApEstimate, Skipped>>> = std::thread::scope(|sc| {
-        let handles: Vec<_> = groups
-            .chunks(chunk)
+        let handles: Vec<_> = parts
+            .iter()
             .map(|part| {
                 let pb = pb.clone();
                 let geom = &geom;
                 sc.spawn(move || {
                     part.iter()
-                        .map(|g| {
+                        .map(|(g, obs)| {
                             let r =
-                                estimate_group(&s.survey, g, model, geom, opts).map_err(|reason| {
+                                estimate_observed(g, obs, model, geom, opts).map_err(|reason| {
                                     Skipped {
-                                        group: g.clone(),
+                                        group: (*g).clone(),
                                         reason,
                                     }
                                 });
@@ -321,6 +327,7 @@ fn run_mapping(
 }
 
 fn ap_tags(e: &ApEstimate, model: &SignalModel) -> Vec<(String, String)> {
+    use locate::model::tags;
     let p = model.for_band(e.group.bssids.first().and_then(|b| b.1));
     let mut t = vec![
         ("wifiloc:method".to_string(), e.method.name().to_string()),
@@ -329,16 +336,10 @@ fn ap_tags(e: &ApEstimate, model: &SignalModel) -> Vec<(String, String)> {
             "wifiloc:residual_db".to_string(),
             format!("{:.2}", e.residual_db),
         ),
-        ("wifiloc:model:rssi0".to_string(), format!("{:.3}", p.rssi0)),
-        ("wifiloc:model:n".to_string(), format!("{:.4}", p.n)),
-        (
-            "wifiloc:model:wall_db".to_string(),
-            format!("{:.3}", p.wall_db),
-        ),
-        (
-            "wifiloc:model:floor_db".to_string(),
-            format!("{:.3}", p.floor_db),
-        ),
+        (tags::RSSI0.to_string(), format!("{:.3}", p.rssi0)),
+        (tags::N.to_string(), format!("{:.4}", p.n)),
+        (tags::WALL_DB.to_string(), format!("{:.3}", p.wall_db)),
+        (tags::FLOOR_DB.to_string(), format!("{:.3}", p.floor_db)),
     ];
     if let Some([xx, xy, yy]) = e.cov {
         t.push((

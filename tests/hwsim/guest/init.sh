@@ -41,6 +41,14 @@ fail() {
   for f in /tmp/hostapd-*.log; do
     [ -f "$f" ] && { echo "--- $f"; tail -20 "$f"; }
   done
+  # Background processes (the daemon): their stderr usually says why a wait failed.
+  for f in /run/bg-*.pid; do
+    [ -f "$f" ] || continue
+    n=${f#/run/bg-}
+    n=${n%.pid}
+    echo "--- $n (pid $(cat "$f")) stderr"
+    tail -20 "/tmp/out/$n.err"
+  done
   dmesg | tail -20
   finish
 }
@@ -185,9 +193,16 @@ while read -r cmd a1 a2 a3 a4 rest <&4; do
     echo $! >"/run/bg-$a1.pid"
     say "started $a1 (pid $!)"
     ;;
-  # waitfile SECS PATH: until a file (e.g. a socket) exists
+  # waitfile SECS PATH [BG]: until a file (e.g. a socket) exists; gives up at once if the
+  # background process BG that should create it has exited
   waitfile)
-    wait_for "$a1" "[ -e $a2 ]" || fail "$a2 did not appear within $a1 s"
+    if [ -n "$a3" ]; then
+      pid=$(cat "/run/bg-$a3.pid")
+      wait_for "$a1" "[ -e $a2 ] || ! kill -0 $pid" || fail "$a2 did not appear within $a1 s"
+      [ -e "$a2" ] || fail "$a3 exited before creating $a2"
+    else
+      wait_for "$a1" "[ -e $a2 ]" || fail "$a2 did not appear within $a1 s"
+    fi
     ;;
   # stop NAME SECS: SIGTERM, wait for exit, report exit status and output
   stop)

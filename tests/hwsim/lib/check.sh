@@ -78,6 +78,14 @@ block() {
   fi
 }
 has_block() { [ -f "$RUN/$SCEN.d/$1.rc" ]; }
+# Why a block is not what was wanted: missing, or its exit status and stderr tail.
+block_why() {
+  if has_block "$1"; then
+    printf 'rc=%s; stderr:\n%s' "$(block "$1" rc)" "$(block "$1" err | tail -"${2:-5}")"
+  else
+    printf "no result block '%s' from the guest" "$1"
+  fi
+}
 
 # The channel number's centre frequency, MHz (2.4 and 5 GHz bands).
 chan_freq() { if [ "$1" -le 14 ]; then echo $((2407 + 5 * $1)); else echo $((5000 + 5 * $1)); fi; }

@@ -80,7 +80,7 @@ $(block "$name" err | head -10)"
 expect_text_scan() { # name "ap:txdbm ..."
   local name=$1 spec=$2 ap ifc p mac got lines
   if ! has_block "$name" || [ "$(block "$name" rc)" != 0 ]; then
-    check_fail "$name: text scan ran" "rc=$(block "$name" rc); $(block "$name" err | tail -3)"
+    check_fail "$name: text scan ran" "$(block_why "$name")"
     return
   fi
   lines=$(block "$name" out | grep -c . || true)
@@ -104,12 +104,41 @@ $(block "$name" out)"
   done
 }
 
+# Asserts `wifiloc record` exited 0 and wrote JSON lines (one scanner::Scan each), every scan
+# holding exactly the expected APs ("ap:txdbm ...") at their frequencies and signals.
+expect_recording() { # name spec
+  local name=$1 spec=$2 want ap ifc p n bad
+  if ! has_block "$name" || [ "$(block "$name" rc)" != 0 ]; then
+    check_fail "$name: wifiloc record exited 0" "$(block_why "$name")"
+    return
+  fi
+  want=$(for ap in $spec; do
+    ifc=${ap%%:*}
+    p=${ap#*:}
+    printf '%s %s %s\n' "${RADIO_MAC[$ifc]:-?}" "${PLAN_FREQ[$ifc]}" "$((p - 50))"
+  done | sort | paste -sd' ' -)
+  n=$(block "$name-file" out | grep -c . || true)
+  if [ "$n" -lt 1 ]; then
+    check_fail "$name: recording has at least one scan" "$(block_why "$name-file")"
+    return
+  fi
+  # Each line -> "mac freq dBm ..." sorted; any line that differs from the expectation is shown.
+  bad=$(block "$name-file" out | jq -r '[.bss[] | "\(.bssid | ascii_downcase) \(.frequency_mhz) \(.signal_dbm | round)"] | sort | join(" ")' 2>&1 |
+    awk -v w="$want" '$0 != w')
+  if [ -z "$bad" ]; then
+    check_pass "$name: $n recorded scans, each with exactly the $(wc -w <<<"$spec") APs at their MHz and dBm"
+  else
+    check_fail "$name: every recorded scan holds exactly: $want" "differing scans:
+$bad"
+  fi
+}
+
 # Asserts `--count 2` printed two scans, each with every AP of the scenario once.
 expect_two_scans() {
   local name=$1 summary want
   want=${#SCAN_APS[@]}
   if ! has_block "$name" || [ "$(block "$name" rc)" != 0 ]; then
-    check_fail "$name: --count 2 ran" "rc=$(block "$name" rc); $(block "$name" err | tail -3)"
+    check_fail "$name: --count 2 ran" "$(block_why "$name")"
     return
   fi
   summary=$(block "$name" out | jq -s -c 'group_by(.scan) | map({scan: .[0].scan, n: (map(.bssid) | unique | length), rows: length})' 2>&1) || true
@@ -137,6 +166,8 @@ plan_scan() {
     # --timeout for someone else's scan to finish before dumping the cache: keep that short.
     echo "run unpriv 60 hwsim-as-nobody wifiloc scan --interface $SCAN_IF --json --freq $ALL_FREQS --timeout 3"
     echo "run p2-text 60 wifiloc scan --interface $SCAN_IF --freq $ALL_FREQS"
+    echo "run record 60 wifiloc record --interface $SCAN_IF --out /tmp/rec.jsonl --seconds 2 --freq $ALL_FREQS"
+    echo "run record-file 10 cat /tmp/rec.jsonl"
     echo "run p2-count 60 wifiloc scan --interface $SCAN_IF --json --freq $ALL_FREQS --count 2"
     # EBUSY: another program's full scan (5 s) is running when wifiloc triggers; it must wait
     # for that scan and use its results. `iw ... scan trigger` returns once the kernel started it.
@@ -168,11 +199,12 @@ assert_scan() {
     expect_unprivileged unpriv
     expect_text_scan p2-text "$SCAN_P2"
     expect_two_scans p2-count
+    expect_recording record "$SCAN_P2"
     if [ "$(block busy-trigger rc)" = 0 ]; then
       expect_scan busy "$SCAN_P2"
       expect_provenance busy foreign "EBUSY: the competing scan's results"
     else
-      check_fail "busy-trigger: iw started a competing scan" "rc=$(block busy-trigger rc): $(block busy-trigger err)"
+      check_fail "busy-trigger: iw started a competing scan" "$(block_why busy-trigger)"
     fi
     expect_error err-notwireless "scan on lo fails clearly" "lo"
     expect_error err-nosuchif "scan on a missing interface fails clearly" "wlan9"
@@ -294,7 +326,7 @@ plan_daemon() {
   echo "template daemon-map.osm /tmp/map.osm"
   echo "run map-check 60 wifiloc map info /tmp/map.osm --json"
   echo "bg daemon wifiloc daemon --source nl80211 --interface $DAEMON_IF --map /tmp/map.osm --socket $DAEMON_SOCKET --window $DAEMON_WINDOW_S"
-  echo "waitfile 60 $DAEMON_SOCKET"
+  echo "waitfile 60 $DAEMON_SOCKET daemon"
   # Phase A: fixes from the start (the window only ever held phase-A scans).
   echo "run fixes-a 120 hwsim-fixes 0 3 wifiloc watch --json"
   # shellcheck disable=SC2086
@@ -359,7 +391,7 @@ $(block "$name" out | tail -5)"
 expect_daemon_aps() { # block powers
   local name=$1 spec=$2 ap ifc p mac got rows
   if ! has_block "$name" || [ "$(block "$name" rc)" != 0 ]; then
-    check_fail "daemon: 'wifiloc status aps --json' answered" "rc=$(block "$name" rc); $(block "$name" err | tail -3)"
+    check_fail "daemon: 'wifiloc status aps --json' answered" "$(block_why "$name")"
     return
   fi
   if ! rows=$(block "$name" out | jq -r '.[] | [(.bssid | ascii_downcase), (.rssi_dbm | tostring), (.map_ap.node_id // "none" | tostring)] | @tsv' 2>&1); then
@@ -386,7 +418,7 @@ assert_daemon() {
   if has_block map-check && [ "$(block map-check rc)" = 0 ]; then
     check_pass "daemon: generated map loads with 'wifiloc map info'"
   else
-    check_fail "daemon: generated map loads with 'wifiloc map info'" "$(block map-check err | tail -5)"
+    check_fail "daemon: generated map loads with 'wifiloc map info'" "$(block_why map-check)"
   fi
   expect_fix_near fixes-a "$DAEMON_POS_A" A && a_xy=$LAST_FIX_XY
   if expect_fix_near fixes-b "$DAEMON_POS_B" B && [ -n "$a_xy" ]; then
@@ -409,12 +441,11 @@ assert_daemon() {
       check_fail "daemon: 'wifiloc status --json' says running with scans, fixes and 0 scan failures" "$st"
     fi
   else
-    check_fail "daemon: 'wifiloc status --json' answered with JSON" "rc=$(block status rc); $(block status err | tail -3)"
+    check_fail "daemon: 'wifiloc status --json' answered with JSON" "$(block_why status)"
   fi
   if has_block daemon && [ "$(block daemon rc)" = 0 ]; then
     check_pass "daemon: exited 0 on SIGTERM after $(block daemon secs)s"
   else
-    check_fail "daemon: exited 0 on SIGTERM" "rc=$(block daemon rc); log tail:
-$(block daemon err | tail -15)"
+    check_fail "daemon: exited 0 on SIGTERM" "$(block_why daemon 15)"
   fi
 }
