@@ -8,6 +8,9 @@ pub type P2 = [f64; 2];
 pub trait Geometry {
     /// Number of wall segments the straight segment a→b crosses on `level`.
     fn crossings(&self, level: i32, a: P2, b: P2) -> usize;
+    /// Appends an identity for each wall a→b crosses on `level` (as many as `crossings`), so
+    /// per-wall properties — the simulator's fixed attenuation of each wall — can be keyed on it.
+    fn crossed_wall_ids(&self, level: i32, a: P2, b: P2, out: &mut Vec<u64>);
     /// Height (z, metres) of a device on `level`: level × floor height.
     fn level_z(&self, level: i32) -> f64;
     /// Whether `p` lies inside some area of `level` (a map prior for the solvers).
@@ -26,6 +29,14 @@ pub struct MapGeometry<'a>(pub &'a osmag::Map);
 impl Geometry for MapGeometry<'_> {
     fn crossings(&self, level: i32, a: P2, b: P2) -> usize {
         self.0.crossings(level, a, b)
+    }
+    fn crossed_wall_ids(&self, level: i32, a: P2, b: P2, out: &mut Vec<u64>) {
+        out.extend(
+            self.0
+                .crossed_walls(level, a, b)
+                .into_iter()
+                .map(|w| u64::from(w.0)),
+        );
     }
     fn level_z(&self, level: i32) -> f64 {
         self.0.level_z(level)
@@ -148,6 +159,16 @@ impl Geometry for SegmentGeometry {
             .iter()
             .filter(|(l, p, q)| *l == level && segments_cross(a, b, *p, *q))
             .count()
+    }
+
+    fn crossed_wall_ids(&self, level: i32, a: P2, b: P2, out: &mut Vec<u64>) {
+        out.extend(
+            self.walls
+                .iter()
+                .enumerate()
+                .filter(|(_, (l, p, q))| *l == level && segments_cross(a, b, *p, *q))
+                .map(|(i, _)| i as u64),
+        );
     }
 
     fn level_z(&self, level: i32) -> f64 {

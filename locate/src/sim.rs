@@ -4,8 +4,9 @@
 //! a sensitivity cut-off, averaging over a few integer-dBm scans, outliers and scanner
 //! artefacts. Seeded and deterministic: the same inputs give the same survey, bit for bit.
 //!
-//! The per-wall spread is drawn per link (N(0, walls·σ_w²) on top of walls·W): the `Geometry`
-//! trait counts walls but does not name them, so a wall's own loss cannot persist across links.
+//! The per-wall spread is a fixed property of each wall (N(0, σ_w²) drawn once per wall from the
+//! seed, keyed by `Geometry::crossed_wall_ids`), so all links through one wall share it — a
+//! concrete wall is lossy for every AP behind it, which is what makes real wall loss hard to fit.
 
 use osmag::{Band, MacAddr};
 use rand::{Rng, SeedableRng};
@@ -347,6 +348,17 @@ pub fn place_aps(
     aps
 }
 
+/// The fixed attenuation deviation of one wall, in units of the wall spread: a standard normal
+/// drawn from (seed, level, wall), so every link through that wall sees the same value and the
+/// same seed gives the same building.
+fn wall_deviation(seed: u64, level: i32, wall: u64) -> f64 {
+    let key = seed
+        ^ (wall.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        ^ (u64::from(level as u32).wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
+    let mut r = ChaCha8Rng::seed_from_u64(key);
+    Normal::new(0.0, 1.0).map_or(0.0, |n| n.sample(&mut r))
+}
+
 /// Simulates a survey: the tour resampled to `opts.poses` poses, and at each pose the averaged
 /// scans of every radio of every AP above the sensitivity.
 pub fn simulate<G: Geometry + ?Sized>(
@@ -363,16 +375,31 @@ pub fn simulate<G: Geometry + ?Sized>(
     let g = move |r: &mut ChaCha8Rng| unit.map(|n| n.sample(r)).unwrap_or(0.0);
     let scans = opts.scans_per_pose.max(1);
     let mut survey = Survey::default();
+    let mut wall_ids = Vec::new();
     for (pi, (level, xy, yaw)) in poses.into_iter().enumerate() {
         let mut readings = Vec::new();
         for ap in aps {
             let l = link(geom, ap.xy, ap.level, xy, level);
             for (band, freq, macs) in &ap.radios {
                 let pl = model.for_band(Some(*band));
-                let walls = pl.effective_walls(l.walls);
+                // Each crossed wall adds its own fixed deviation from the mean loss; with a wall
+                // cap, the capped count shares the crossed walls' mean deviation.
+                let mut wall_dev = 0.0;
+                if l.walls > 0 && opts.wall_sigma_db > 0.0 {
+                    wall_ids.clear();
+                    geom.crossed_wall_ids(level, ap.xy, xy, &mut wall_ids);
+                    if !wall_ids.is_empty() {
+                        let sum: f64 = wall_ids
+                            .iter()
+                            .map(|&id| wall_deviation(opts.seed, level, id))
+                            .sum();
+                        wall_dev = sum * pl.effective_walls(wall_ids.len()) / wall_ids.len() as f64
+                            * opts.wall_sigma_db;
+                    }
+                }
                 let mean = pl.rssi(l.d, l.walls, l.floors)
                     + ap.tx_offset_db
-                    + walls.sqrt() * opts.wall_sigma_db * g(&mut r)
+                    + wall_dev
                     + opts.sigma_db * g(&mut r);
                 if mean < opts.sensitivity_dbm - 10.0 {
                     continue;
@@ -610,5 +637,17 @@ mod tests {
                 .flat_map(|p| &p.readings)
                 .all(|r| r.rssi_dbm >= -92.0 - 20.0 || r.rssi_dbm == 17.0)
         );
+    }
+
+    #[test]
+    fn each_wall_keeps_its_own_attenuation_deviation() {
+        assert_eq!(wall_deviation(7, 1, 42), wall_deviation(7, 1, 42));
+        assert_ne!(wall_deviation(7, 1, 42), wall_deviation(7, 2, 42));
+        assert_ne!(wall_deviation(7, 1, 42), wall_deviation(8, 1, 42));
+        let v: Vec<f64> = (0..4000).map(|w| wall_deviation(3, 1, w)).collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+        assert!(mean.abs() < 0.06, "mean {mean}");
+        assert!((var.sqrt() - 1.0).abs() < 0.05, "std {}", var.sqrt());
     }
 }

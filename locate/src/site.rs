@@ -423,6 +423,22 @@ impl LevelIndex {
         n
     }
 
+    fn crossed_ids(&self, a: P2, b: P2, out: &mut Vec<u64>) {
+        self.walk(a, b, |bucket, _| {
+            for &e in &self.cells[self.start[bucket] as usize..self.start[bucket + 1] as usize] {
+                let ed = &self.edges[e as usize];
+                if let Some(t) = seg_hit(a, b, ed.a, ed.b) {
+                    let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                    // Same ownership rule as `crossings`, so both agree on the count.
+                    if self.bucket_of(p).is_none_or(|o| o == bucket) {
+                        out.push(u64::from(e));
+                    }
+                }
+            }
+            true
+        });
+    }
+
     fn first_hit(&self, a: P2, b: P2) -> Option<WallHit> {
         let mut best: Option<(f64, usize)> = None;
         let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
@@ -652,6 +668,11 @@ impl SiteIndex {
 impl Geometry for SiteIndex {
     fn crossings(&self, level: i32, a: P2, b: P2) -> usize {
         self.level(level).map_or(0, |l| l.crossings(a, b))
+    }
+    fn crossed_wall_ids(&self, level: i32, a: P2, b: P2, out: &mut Vec<u64>) {
+        if let Some(l) = self.level(level) {
+            l.crossed_ids(a, b, out);
+        }
     }
     fn level_z(&self, level: i32) -> f64 {
         f64::from(level) * self.floor_height_m

@@ -109,6 +109,21 @@ impl Element {
 }
 
 impl Document {
+    /// How many top-level `<node>` elements match `pred` and how many bytes they take as written
+    /// (at their place in a file): the storage cost of e.g. fingerprints vs AP nodes.
+    pub fn node_storage(&self, mut pred: impl FnMut(&Element) -> bool) -> (usize, usize) {
+        let mut buf = String::new();
+        let mut count = 0;
+        let mut bytes = 0;
+        for e in self.elements_named("node").filter(|e| pred(e)) {
+            buf.clear();
+            write_element(&mut buf, e, 1);
+            count += 1;
+            bytes += buf.len();
+        }
+        (count, bytes)
+    }
+
     /// Top-level elements of the root (nodes, ways, relations, bounds, unknown ones).
     pub fn elements(&self) -> impl Iterator<Item = &Element> {
         self.root.child_elements()
@@ -304,5 +319,23 @@ fn escape_into(out: &mut String, s: &str, attr: bool) {
             '\r' => out.push_str("&#13;"),
             c => out.push(c),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::read::parse_document;
+
+    #[test]
+    fn node_storage_counts_matching_nodes_and_their_written_bytes() {
+        let xml = "<osm version='0.6'>\n  <node id='1' lat='1' lon='2'>\n    <tag k='osmAG:node:type' v='AP' />\n  </node>\n  <node id='2' lat='1' lon='2' />\n</osm>\n";
+        let doc = parse_document(xml, "t.osm").unwrap();
+        let (n, bytes) = doc.node_storage(|e| e.tag("osmAG:node:type") == Some("AP"));
+        assert_eq!(n, 1);
+        // The AP node as written: open tag, one tag line, close tag, each with its indent.
+        let ap =
+            "  <node id='1' lat='1' lon='2'>\n    <tag k='osmAG:node:type' v='AP' />\n  </node>\n";
+        assert_eq!(bytes, ap.len());
+        assert_eq!(doc.node_storage(|_| true).0, 2);
     }
 }

@@ -124,6 +124,13 @@ pub struct Solver {
     pub radio: RadioMap,
     /// Survey poses in the AP map's frame (empty without --survey).
     pub survey: Survey,
+    /// Fingerprint nodes of the survey file and the bytes they take (for the storage report).
+    pub survey_storage: Option<(usize, usize)>,
+}
+
+/// Matches top-level nodes of one `osmAG:node:type`, for storage accounting.
+fn node_type(t: &'static str) -> impl FnMut(&osmag::Element) -> bool {
+    move |e| e.tag("osmAG:node:type") == Some(t)
 }
 
 /// Loads an osmAG file with a readable error naming it.
@@ -145,12 +152,13 @@ impl Solver {
         let site = SiteIndex::from_map(&map, WallSource::MapWalls);
         let paper_site = SiteIndex::from_map(&map, WallSource::AreaEdges);
         let index = ApIndex::new(known_aps(&map));
-        let survey = match &a.survey {
+        let (survey, survey_storage) = match &a.survey {
             Some(p) => {
                 let s = load_map(p)?;
-                survey_of(&s, map.frame())
+                let storage = s.document().node_storage(node_type("fingerprint"));
+                (survey_of(&s, map.frame()), Some(storage))
             }
-            None => Survey::default(),
+            None => (Survey::default(), None),
         };
         let mut opts = radio_opts(a)?;
         if opts.fallback_model.is_none() {
@@ -174,6 +182,7 @@ impl Solver {
             index,
             radio,
             survey,
+            survey_storage,
         })
     }
 
@@ -700,9 +709,12 @@ pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
             test_path.display()
         );
     }
+    let ap_storage = solver.map.document().node_storage(node_type("AP"));
+    let mut fp_storage = solver.survey_storage;
     let knn_db = match (&a.fingerprints, a.method) {
         (Some(p), _) => {
             let m = load_map(p)?;
+            fp_storage = Some(m.document().node_storage(node_type("fingerprint")));
             Some(KnnDb::build(
                 &survey_of(&m, solver.map.frame()),
                 KnnOptions {
@@ -804,6 +816,19 @@ pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
                 db.columns()
             )?;
         }
+        outln!(
+            "storage: AP map {} AP nodes = {:.1} kB{}",
+            ap_storage.0,
+            ap_storage.1 as f64 / 1e3,
+            match fp_storage {
+                Some((n, b)) if n > 0 => format!(
+                    "; fingerprints {n} nodes = {:.1} kB ({:.0}× the AP map)",
+                    b as f64 / 1e3,
+                    b as f64 / ap_storage.1.max(1) as f64
+                ),
+                _ => String::new(),
+            }
+        )?;
         print_table(&summaries)?;
     }
     Ok(ExitCode::SUCCESS)

@@ -225,8 +225,9 @@ DAEMON_IF=wlan4
 DAEMON_RADIOS=5
 DAEMON_POS_A=${WIFILOC_HWSIM_POS_A:-5 4}
 DAEMON_POS_B=${WIFILOC_HWSIM_POS_B:-7 6}
-# The signal model the daemon's default method uses on a map without survey data (locate's
-# generic model in radiomap.rs): RSSI(d) = RSSI0 - 10 n log10(max(d, 0.5)). Override if it changes.
+# The signal model: RSSI(d) = RSSI0 - 10 n log10(max(d, 0.5)). The map stores it on its AP nodes
+# (wifiloc:model:* tags, as `map-aps` does); the values equal locate's generic fallback model
+# (radiomap.rs), so a daemon that ignores the tags computes the same.
 DAEMON_RSSI0=${WIFILOC_HWSIM_RSSI0:--38}
 DAEMON_N=${WIFILOC_HWSIM_PATHLOSS_N:-1.9}
 # The stated accuracy: a fix within this many metres of the true position passes.
@@ -296,6 +297,12 @@ write_daemon_map() {
       echo "    <tag k='osmAG:node:type' v='AP' />"
       echo "    <tag k='osmAG:WiFi:AP:level' v='1' />"
       echo "    <tag k='osmAG:WiFi:BSSID:$band:0' v='@MAC_$ifc@' />"
+      # The model the TX powers were computed with, stored the way `map-aps` stores its fit
+      # (locate::model::tags), so the daemon uses it rather than whatever its fallback is.
+      echo "    <tag k='wifiloc:model:rssi0' v='$DAEMON_RSSI0' />"
+      echo "    <tag k='wifiloc:model:n' v='$DAEMON_N' />"
+      echo "    <tag k='wifiloc:model:wall_db' v='11' />"
+      echo "    <tag k='wifiloc:model:floor_db' v='25' />"
       echo "  </node>"
     done
     echo "  <way id='-1000' visible='true'>"
