@@ -95,10 +95,23 @@ impl ScanWindow {
         })
     }
 
-    /// Readings aggregated per BSSID; readings older than the window count as stale.
+    /// Readings aggregated per BSSID. The window holds the scans completed in the last `span`,
+    /// and each scan covers the time it took to sweep the channels — a full nl80211 scan takes
+    /// ≈ 5 s, longer than a 4 s window, so the channels swept first report a few seconds of
+    /// "seen ago". A reading is therefore stale only when it is older than the span plus the
+    /// longest sweep in the window (the sweep allowance capped at one span, so an entry the
+    /// kernel cached long before, as a dump of other programs' results may carry, still drops).
     pub fn aggregate(&self) -> Window {
+        let span_ms = u32::try_from(self.span_ns / 1_000_000).unwrap_or(u32::MAX);
+        let sweep_ms = self
+            .scans
+            .iter()
+            .flat_map(|s| s.bss.iter().map(|b| b.age_ms))
+            .max()
+            .unwrap_or(0)
+            .min(span_ms);
         let opts = WindowOptions {
-            max_age_ms: u32::try_from(self.span_ns / 1_000_000).unwrap_or(u32::MAX),
+            max_age_ms: span_ms.saturating_add(sweep_ms),
             ..WindowOptions::default()
         };
         Window::from_readings(self.readings(), &opts)
@@ -458,15 +471,35 @@ pub(crate) mod tests {
     #[test]
     fn readings_age_from_window_end_and_stale_ones_drop() {
         let mut w = ScanWindow::new(Duration::from_secs(4));
-        let mut old = scan(10.0, &[(1, -60.0)]);
-        old.bss[0].age_ms = 3_500; // seen 3.5 s before a scan 2 s before the end: 5.5 s old
+        let mut old = scan(10.0, &[(1, -60.0), (2, -70.0)]);
+        old.bss[0].age_ms = 3_500; // swept 3.5 s before its scan completed, 2 s before the end
+        old.bss[1].age_ms = 20_000; // an entry cached long before (a foreign dump)
         w.push(old);
         w.push(scan(12.0, &[(0, -50.0)]));
         let ages: Vec<_> = w.readings().map(|r| r.age_ms).collect();
-        assert_eq!(ages, vec![5_500, 0]);
+        assert_eq!(ages, vec![5_500, 22_000, 0]);
         let agg = w.aggregate();
-        assert_eq!(agg.bss.len(), 1);
+        assert_eq!(
+            agg.bss.len(),
+            2,
+            "the swept reading is part of its scan: {agg:?}"
+        );
         assert_eq!(agg.rejected.stale, 1);
+    }
+
+    #[test]
+    fn a_sweep_longer_than_the_window_keeps_all_its_channels() {
+        // What real hardware does (seen on mac80211_hwsim): a 5 s full scan, a 4 s window, the
+        // first channels seen ≈ 5 s before the scan completed.
+        let mut w = ScanWindow::new(Duration::from_secs(4));
+        let mut s = scan(30.0, &[(0, -40.0), (1, -45.0), (2, -50.0), (3, -55.0)]);
+        for (b, age) in s.bss.iter_mut().zip([4_900, 3_600, 1_200, 10]) {
+            b.age_ms = age;
+        }
+        w.push(s);
+        let agg = w.aggregate();
+        assert_eq!(agg.bss.len(), 4, "{agg:?}");
+        assert_eq!(agg.rejected.stale, 0);
     }
 
     #[test]

@@ -219,17 +219,17 @@ assert_scan() {
 # channels: the daemon's default method listens to that band only. The distances are chosen so
 # every RSSI lies in hwsim's -50..-30 dBm range, and the room leaves margin around the APs so
 # the solver's grid is not cut off near the positions.
-DAEMON_APS=(wlan0:a:36:4:3 wlan1:a:40:8:3 wlan2:a:44:4:7 wlan3:a:48:8:7)
-DAEMON_ROOM=("0 0" "12 0" "12 10" "0 10")
+DAEMON_APS=(wlan0:a:36:6:4 wlan1:a:40:14:4 wlan2:a:44:6:12 wlan3:a:48:14:12)
+DAEMON_ROOM=("0 0" "20 0" "20 16" "0 16")
 DAEMON_IF=wlan4
 DAEMON_RADIOS=5
-DAEMON_POS_A=${WIFILOC_HWSIM_POS_A:-5 4}
-DAEMON_POS_B=${WIFILOC_HWSIM_POS_B:-7 6}
+DAEMON_POS_A=${WIFILOC_HWSIM_POS_A:-8.5 6.5}
+DAEMON_POS_B=${WIFILOC_HWSIM_POS_B:-11.5 9.5}
 # The signal model: RSSI(d) = RSSI0 - 10 n log10(max(d, 0.5)). The map stores it on its AP nodes
 # (wifiloc:model:* tags, as `map-aps` does); the values equal locate's generic fallback model
 # (radiomap.rs), so a daemon that ignores the tags computes the same.
-DAEMON_RSSI0=${WIFILOC_HWSIM_RSSI0:--38}
-DAEMON_N=${WIFILOC_HWSIM_PATHLOSS_N:-1.9}
+DAEMON_RSSI0=${WIFILOC_HWSIM_RSSI0:--30}
+DAEMON_N=${WIFILOC_HWSIM_PATHLOSS_N:-2.0}
 # The stated accuracy: a fix within this many metres of the true position passes.
 DAEMON_TOLERANCE_M=${WIFILOC_HWSIM_TOLERANCE_M:-1.5}
 # The daemon's scan window, s (its default). Readings older than the window count as stale.
@@ -429,12 +429,18 @@ assert_daemon() {
   fi
   expect_fix_near fixes-a "$DAEMON_POS_A" A && a_xy=$LAST_FIX_XY
   if expect_fix_near fixes-b "$DAEMON_POS_B" B && [ -n "$a_xy" ]; then
-    moved=$(awk -v a="$a_xy" -v b="$LAST_FIX_XY" 'BEGIN { split(a, p, " "); split(b, q, " ");
-      printf "%.2f", sqrt((p[1] - q[1]) ^ 2 + (p[2] - q[2]) ^ 2) }')
-    if awk -v m="$moved" 'BEGIN { exit !(m >= 1.5) }'; then
-      check_pass "daemon: fix moved $moved m when the TX powers changed"
+    # The fix must move by at least half the true displacement, and after the change it must
+    # be nearer B than A (the tolerance alone would accept a fix halfway between them).
+    moved=$(awk -v a="$a_xy" -v b="$LAST_FIX_XY" -v pa="$DAEMON_POS_A" -v pb="$DAEMON_POS_B" 'BEGIN {
+      split(a, p, " "); split(b, q, " "); split(pa, ta, " "); split(pb, tb, " ")
+      printf "%.2f %.2f %.2f %.2f", sqrt((p[1] - q[1]) ^ 2 + (p[2] - q[2]) ^ 2),
+        sqrt((ta[1] - tb[1]) ^ 2 + (ta[2] - tb[2]) ^ 2),
+        sqrt((q[1] - tb[1]) ^ 2 + (q[2] - tb[2]) ^ 2), sqrt((q[1] - ta[1]) ^ 2 + (q[2] - ta[2]) ^ 2) }')
+    read -r m truth to_b to_a <<<"$moved"
+    if awk -v m="$m" -v t="$truth" -v b="$to_b" -v a="$to_a" 'BEGIN { exit !(m >= t / 2 && b < a) }'; then
+      check_pass "daemon: fix moved $m m (truth $truth m) when the TX powers changed; now $to_b m from B, $to_a m from A"
     else
-      check_fail "daemon: fix moved >= 1.5 m when the TX powers changed" "moved $moved m"
+      check_fail "daemon: fix moves >= half of the true $truth m toward B when the TX powers change" "moved $m m; now $to_b m from B, $to_a m from A"
     fi
   fi
   expect_daemon_aps aps "$(daemon_powers "$DAEMON_POS_B")"
