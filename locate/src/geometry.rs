@@ -132,25 +132,9 @@ pub fn segments_cross(p1: P2, p2: P2, q1: P2, q2: P2) -> bool {
         && ((d3 > 0.0 && d4 <= 0.0) || (d3 < 0.0 && d4 >= 0.0))
 }
 
-/// Even-odd point-in-polygon test.
+/// Even-odd point-in-polygon test (the map crate's, so both crates agree on boundaries).
 pub fn point_in_polygon(p: P2, poly: &[P2]) -> bool {
-    let mut inside = false;
-    let n = poly.len();
-    if n < 3 {
-        return false;
-    }
-    let mut j = n - 1;
-    for i in 0..n {
-        let (a, b) = (poly[i], poly[j]);
-        if (a[1] > p[1]) != (b[1] > p[1]) {
-            let x = a[0] + (p[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
-            if p[0] < x {
-                inside = !inside;
-            }
-        }
-        j = i;
-    }
-    inside
+    osmag::geom::point_in_ring(poly, p)
 }
 
 impl Geometry for SegmentGeometry {

@@ -716,19 +716,8 @@ pub fn paper(
     })
 }
 
-/// The map's APs as the solvers see them.
-pub fn known_aps(map: &osmag::Map) -> Vec<KnownAp> {
-    map.access_points()
-        .iter()
-        .map(|a| KnownAp {
-            id: a.node_id,
-            xy: a.xy,
-            level: a.level,
-            bssids: a.bssids.clone(),
-            learn: a.learn,
-        })
-        .collect()
-}
+/// The map's APs as the solvers see them (one conversion for the offline and online phases).
+pub use crate::survey::known_aps_from_map as known_aps;
 
 /// The fingerprint nodes of `map` as survey poses, positions converted with `frame` (the AP
 /// map's frame, so two files agree).
