@@ -129,6 +129,31 @@ fn survey_to_ap_map_to_fixes() {
     );
     assert!(xml.contains("wifiloc:cov_m2"), "covariance tags missing");
 
+    // The compact form: same APs, no fingerprints, a fraction of the size.
+    let compact = format!("{}.compact.osm", fs.aps);
+    ok_json(&[
+        "map-aps",
+        "--survey",
+        &fs.survey,
+        "--out",
+        &compact,
+        "--drop-fingerprints",
+        "--json",
+    ]);
+    let cinfo = ok_json(&["map", "info", &compact, "--json"]);
+    assert_eq!(f(&cinfo, "aps"), 8.0, "{cinfo}");
+    assert_eq!(f(&cinfo, "fingerprints"), 0.0, "{cinfo}");
+    assert_eq!(
+        f(&cinfo, "areas"),
+        f(&info, "areas"),
+        "building kept: {cinfo}"
+    );
+    let size = |p: &str| std::fs::metadata(p).unwrap().len();
+    assert!(
+        size(&compact) * 5 < size(&fs.aps),
+        "compact map is not compact"
+    );
+
     // Fresh scans elsewhere (another seed) against the AP map the pipeline wrote. The online
     // phase has no survey here: it must use the model map-aps stored in the map.
     let map = demo_map();

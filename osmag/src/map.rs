@@ -628,6 +628,22 @@ impl Map {
         self.rebuild(doc)
     }
 
+    /// A new map without its fingerprint nodes: the compact AP map a robot carries (fingerprints
+    /// are ~200× the size of the APs). Nodes that ways use are kept whatever their tags.
+    pub fn without_fingerprints(&self) -> Result<Map, MapError> {
+        let referenced = self.referenced_nodes();
+        let mut doc = self.doc.clone();
+        doc.remove_nodes_where(|e| {
+            e.tag("osmAG:node:type")
+                .is_some_and(|t| t.trim().eq_ignore_ascii_case("fingerprint"))
+                && !e
+                    .attr("id")
+                    .and_then(|s| s.trim().parse::<i64>().ok())
+                    .is_some_and(|id| referenced.contains(&id))
+        });
+        self.rebuild(doc)
+    }
+
     fn referenced_nodes(&self) -> std::collections::HashSet<i64> {
         self.doc
             .elements_named("way")

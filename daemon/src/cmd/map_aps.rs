@@ -73,6 +73,10 @@ pub struct MapApsArgs {
     /// One JSON object on stdout instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Leave the survey's fingerprint nodes out of the output: a compact AP map (the online
+    /// phase then uses the stored model alone; keep them to let it learn from the survey).
+    #[arg(long)]
+    pub drop_fingerprints: bool,
 }
 
 /// The survey as loaded and cleaned, shared by `calibrate` and `map-aps`.
@@ -406,10 +410,15 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
             }
         })
         .collect();
-    let out_map = s
+    let mut out_map = s
         .map
         .with_access_points(&new, true)
         .with_context(|| format!("cannot add the APs to {}", a.survey.display()))?;
+    if a.drop_fingerprints {
+        out_map = out_map
+            .without_fingerprints()
+            .with_context(|| format!("cannot drop the fingerprints of {}", a.survey.display()))?;
+    }
     out_map
         .write_atomic(&a.out)
         .with_context(|| format!("cannot write {}", a.out.display()))?;
