@@ -567,3 +567,27 @@ fn overlapping_collinear_edges_and_a_door_in_mid_wall() {
     assert_eq!(m.levels(), &[0]);
     assert_eq!(m.level_z(0), 0.0);
 }
+
+#[test]
+fn dropping_fingerprints_keeps_geometry_and_aps() {
+    let m = load("two_rooms_door.osm");
+    assert!(!m.fingerprints().is_empty(), "fixture has fingerprints");
+    let c = m.without_fingerprints().unwrap();
+    assert!(c.fingerprints().is_empty());
+    assert_eq!(c.access_points().len(), m.access_points().len());
+    assert_eq!(c.areas().len(), m.areas().len());
+    assert_eq!(c.walls().len(), m.walls().len());
+    assert!(c.to_xml().len() < m.to_xml().len());
+    // A fingerprint-tagged node that a way uses is geometry: it stays.
+    let xml = format!(
+        "<osm>{}<node id='9' lat='31.1700' lon='121.5900'><tag k='osmAG:node:type' v='fingerprint'/></node></osm>",
+        AREA.replace("<node id='1' lat='31.17' lon='121.59'/>", "<node id='1' lat='31.17' lon='121.59'><tag k='osmAG:node:type' v='fingerprint'/></node>")
+    );
+    let m = Map::from_xml(&xml, "t.osm", &MapOptions::default()).unwrap();
+    let c = m.without_fingerprints().unwrap();
+    assert_eq!(
+        c.document().node_count(),
+        3,
+        "node 1 (used by way 5) kept, node 9 dropped"
+    );
+}
