@@ -38,6 +38,10 @@ if [ -z "$bin" ]; then
         if [ -x "$cand" ]; then bin="$cand"; break; fi
     done
 fi
+# ExecStart= needs an absolute path: resolve a relative $WIFILOC_BIN against the caller's cwd.
+if [ -n "$bin" ] && [ "${bin#/}" = "$bin" ] && [ -x "$bin" ]; then
+    bin="$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")"
+fi
 if [ -z "$bin" ] || [ ! -x "$bin" ]; then
     bad "no wifiloc binary to verify ExecStart against: run 'cargo build -p wifiloc' or set WIFILOC_BIN"
 else
@@ -94,7 +98,9 @@ else
         if [ "$got" != "$2 $3" ]; then bad "$1 is '$got', expected '$2 $3'"; else note "tmpfiles: $1 $got OK"; fi
     }
     check_dir /var/lib/wifiloc 750 "$uid"
-    check_dir /tmp/iceoryx2 750 "$uid"
+    check_dir /tmp/iceoryx2 2770 "$uid"
+    check_dir /tmp/iceoryx2/nodes 2770 "$uid"
+    check_dir /tmp/iceoryx2/services 2770 "$uid"
     check_dir /etc/wifiloc 755 0
 fi
 

@@ -10,6 +10,8 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
+use crate::channels::{ChannelMode, DEFAULT_FULL_SCAN_EVERY};
+
 /// Where the daemon looks for its config when `--config` is not given.
 pub const DEFAULT_CONFIG_PATH: &str = "/etc/wifiloc/wifiloc.toml";
 /// The iceoryx2 service the daemon publishes fixes on unless told otherwise.
@@ -82,6 +84,20 @@ pub struct RawConfig {
     #[arg(long = "freq", value_name = "MHZ,...", value_delimiter = ',')]
     #[serde(default)]
     pub freq: Option<Vec<u32>>,
+    /// nl80211: `all` channels (default) or only the channels the `map`'s APs transmit on
+    /// (their frequency tags, else where the survey heard them; recomputed on reload).
+    #[arg(long, value_name = "all|map")]
+    pub channels: Option<String>,
+    /// With `channels = "map"`: every N-th scan covers every channel, to notice an AP that
+    /// moved channel (0 = never; default 300, ≈ one per 2 min).
+    #[arg(long, value_name = "N")]
+    pub full_scan_every: Option<u32>,
+    /// Group whose members may subscribe to the fixes (the iceoryx2 files are shared with it):
+    /// a group name, a gid, `auto` (the group of a setgid iceoryx2 root directory, as
+    /// `wifiloc.tmpfiles` creates it; the default) or `off` (owner only). Without the key,
+    /// `$WIFILOC_SHM_GROUP` is used if set.
+    #[arg(long, value_name = "GROUP")]
+    pub shm_group: Option<String>,
 }
 
 impl RawConfig {
@@ -118,6 +134,9 @@ impl RawConfig {
             replay_speed: over.replay_speed.or(self.replay_speed),
             sim_seed: over.sim_seed.or(self.sim_seed),
             freq: over.freq.or(self.freq),
+            channels: over.channels.or(self.channels),
+            full_scan_every: over.full_scan_every.or(self.full_scan_every),
+            shm_group: over.shm_group.or(self.shm_group),
         }
     }
 }
@@ -129,8 +148,8 @@ pub enum SourceSpec {
     Nl80211 {
         /// Interface name, e.g. wlan0.
         interface: String,
-        /// Channels to scan, MHz (empty = all).
-        freqs: Vec<u32>,
+        /// Which channels to scan.
+        channels: ChannelMode,
     },
     /// A recording (JSON lines or osmAG fingerprint nodes).
     Replay {
@@ -151,7 +170,10 @@ pub enum SourceSpec {
 impl fmt::Display for SourceSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            SourceSpec::Nl80211 { interface, .. } => write!(f, "nl80211 on {interface}"),
+            SourceSpec::Nl80211 {
+                interface,
+                channels,
+            } => write!(f, "nl80211 on {interface} (channels: {})", channels.name()),
             SourceSpec::Replay { path, .. } => write!(f, "replay of {}", path.display()),
             SourceSpec::Sim { seed, .. } => write!(f, "simulation (seed {seed})"),
         }
@@ -226,6 +248,8 @@ pub struct Config {
     pub socket: Option<PathBuf>,
     /// Log format.
     pub log_format: LogFormat,
+    /// Who besides the daemon's user may subscribe to the fixes.
+    pub shm_group: shm_protocol::GroupSharing,
     /// Things an operator should know but that do not stop the start (e.g. a long window).
     pub warnings: Vec<String>,
 }
@@ -299,12 +323,23 @@ impl Config {
             problems.push(format!("survey {}: no such file", s.display()));
         }
 
+        let channels = match parse_channels(
+            raw.channels.as_deref(),
+            raw.freq.as_deref(),
+            raw.full_scan_every,
+        ) {
+            Ok(c) => Some(c),
+            Err(mut e) => {
+                problems.append(&mut e);
+                None
+            }
+        };
         let source = match parse_source(
             raw.source.as_deref(),
             raw.interface.as_deref(),
             raw.replay_speed,
             raw.sim_seed,
-            raw.freq.as_deref(),
+            channels,
         ) {
             Ok(s) => Some(s),
             Err(mut e) => {
@@ -372,6 +407,17 @@ impl Config {
             }
         };
 
+        let shm_group = match raw.shm_group.as_deref() {
+            Some(g) => shm_protocol::GroupSharing::parse(g).map_err(|e| {
+                format!("shm_group {g:?}: {e} (expected a group name, a gid, \"auto\" or \"off\")")
+            }),
+            None => crate::publish::sharing_from_env(),
+        }
+        .unwrap_or_else(|e| {
+            problems.push(e);
+            shm_protocol::GroupSharing::Off
+        });
+
         match (problems.is_empty(), source) {
             (true, Some(source)) => Ok(Config {
                 map,
@@ -383,6 +429,7 @@ impl Config {
                 service,
                 socket: Some(socket),
                 log_format,
+                shm_group,
                 warnings,
             }),
             _ => Err(ConfigError::Invalid(problems)),
@@ -390,27 +437,79 @@ impl Config {
     }
 }
 
+/// Parses `channels` / `freq` / `full_scan_every` into one mode; `None` for a mode means the
+/// nl80211 keys were not used at all (so other sources need not complain). All problems returned.
+fn parse_channels(
+    channels: Option<&str>,
+    freq: Option<&[u32]>,
+    full_scan_every: Option<u32>,
+) -> Result<Option<ChannelMode>, Vec<String>> {
+    let mut problems = Vec::new();
+    if let Some(f) = freq
+        .unwrap_or_default()
+        .iter()
+        .find(|f| !crate::channels::is_wifi_mhz(**f))
+    {
+        problems.push(format!(
+            "scan frequency {f} MHz is not a WiFi channel: expected 2400–7125 MHz, e.g. 2437 or 5180"
+        ));
+    }
+    let freq = freq.filter(|f| !f.is_empty());
+    let mode = match (channels.map(str::trim), freq) {
+        (None, None) => None,
+        (None, Some(f)) => Some(ChannelMode::List(f.to_vec())),
+        (Some("all"), None) => Some(ChannelMode::All),
+        (Some("map"), None) => Some(ChannelMode::Map {
+            full_scan_every: full_scan_every.unwrap_or(DEFAULT_FULL_SCAN_EVERY),
+        }),
+        (Some(c @ ("all" | "map")), Some(f)) => {
+            problems.push(format!(
+                "channels = {c:?} and freq = {f:?} contradict each other: give an explicit freq list or channels = \"all\"/\"map\", not both"
+            ));
+            None
+        }
+        (Some(other), _) => {
+            problems.push(format!(
+                "unknown channels {other:?}: expected \"all\" (every channel), \"map\" (the map's APs' channels), or an explicit list with freq = [5180, ...]"
+            ));
+            None
+        }
+    };
+    if full_scan_every.is_some() && !matches!(mode, Some(ChannelMode::Map { .. })) {
+        problems.push(
+            "full_scan_every only applies to channels = \"map\" (the other modes scan a fixed set of channels every time)"
+                .to_string(),
+        );
+    }
+    if problems.is_empty() {
+        Ok(mode)
+    } else {
+        Err(problems)
+    }
+}
+
 /// Parses `nl80211` / `replay:FILE` / `sim` with the fields each needs; all problems returned.
+/// `channels` is `Some(None)` when the channel keys were not set, `None` when they were invalid
+/// (already reported).
 fn parse_source(
     source: Option<&str>,
     interface: Option<&str>,
     replay_speed: Option<f64>,
     sim_seed: Option<u64>,
-    freq: Option<&[u32]>,
+    channels: Option<Option<ChannelMode>>,
 ) -> Result<SourceSpec, Vec<String>> {
     let mut problems = Vec::new();
-    let freqs = freq.unwrap_or_default().to_vec();
-    if let Some(f) = freqs.iter().find(|f| !(2400..=7125).contains(*f)) {
+    let spec = source.unwrap_or("nl80211").trim();
+    if spec != "nl80211" && matches!(channels, Some(Some(_))) {
         problems.push(format!(
-            "scan frequency {f} MHz is not a WiFi channel: expected 2400–7125 MHz, e.g. 2437 or 5180"
+            "channels/freq/full_scan_every only apply to the nl80211 source, not {spec:?}: remove them or use source = \"nl80211\""
         ));
     }
-    let spec = source.unwrap_or("nl80211").trim();
     let result = if spec == "nl80211" {
         match interface.map(str::trim) {
-            Some(i) if is_valid_ifname(i) => Some(SourceSpec::Nl80211 {
+            Some(i) if is_valid_ifname(i) => channels.map(|c| SourceSpec::Nl80211 {
                 interface: i.to_string(),
-                freqs,
+                channels: c.unwrap_or(ChannelMode::All),
             }),
             Some(i) => {
                 problems.push(format!(
@@ -582,6 +681,45 @@ mod tests {
     }
 
     #[test]
+    fn shm_group_is_parsed_and_bad_groups_are_named() {
+        let m = map_file();
+        let group = |g: &str| {
+            Config::from_raw(RawConfig {
+                shm_group: Some(g.into()),
+                ..sim(m.path())
+            })
+        };
+        assert_eq!(
+            group("off").unwrap().shm_group,
+            shm_protocol::GroupSharing::Off
+        );
+        assert_eq!(
+            group("auto").unwrap().shm_group,
+            shm_protocol::GroupSharing::Auto
+        );
+        assert_eq!(
+            group("4242").unwrap().shm_group,
+            shm_protocol::GroupSharing::Group(4242)
+        );
+        let p = problems(RawConfig {
+            shm_group: Some("no-such-group-wifiloc-cfg".into()),
+            ..sim(m.path())
+        });
+        assert_eq!(p.len(), 1, "{p:#?}");
+        assert!(
+            p[0].contains("shm_group") && p[0].contains("no-such-group-wifiloc-cfg"),
+            "{p:#?}"
+        );
+        // The file key and the flag overlay like every other setting.
+        let file = RawConfig::from_toml("shm_group = \"off\"", Path::new("x.toml")).unwrap();
+        let merged = file.overlay(RawConfig {
+            shm_group: Some("auto".into()),
+            ..RawConfig::default()
+        });
+        assert_eq!(merged.shm_group.as_deref(), Some("auto"));
+    }
+
+    #[test]
     fn window_bounds() {
         let m = map_file();
         for (w, ok, warn) in [
@@ -616,7 +754,7 @@ mod tests {
             c.source,
             SourceSpec::Nl80211 {
                 interface: "wlan0".into(),
-                freqs: vec![]
+                channels: ChannelMode::All
             }
         );
         let c = Config::from_raw(RawConfig {
@@ -627,7 +765,7 @@ mod tests {
         })
         .unwrap();
         assert!(
-            matches!(c.source, SourceSpec::Nl80211 { ref freqs, .. } if freqs == &[5180, 2437])
+            matches!(c.source, SourceSpec::Nl80211 { channels: ChannelMode::List(ref f), .. } if f == &[5180, 2437])
         );
         let p = problems(RawConfig {
             source: Some("nl80211".into()),
@@ -659,6 +797,102 @@ mod tests {
             ..sim(m.path())
         });
         assert!(p[0].contains("not a valid interface name"));
+    }
+
+    fn nl(m: &Path) -> RawConfig {
+        RawConfig {
+            source: Some("nl80211".into()),
+            interface: Some("wlan0".into()),
+            ..sim(m)
+        }
+    }
+
+    #[test]
+    fn channel_modes() {
+        let m = map_file();
+        let mode = |raw: RawConfig| match Config::from_raw(raw).unwrap().source {
+            SourceSpec::Nl80211 { channels, .. } => channels,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(mode(nl(m.path())), ChannelMode::All);
+        assert_eq!(
+            mode(RawConfig {
+                channels: Some("all".into()),
+                ..nl(m.path())
+            }),
+            ChannelMode::All
+        );
+        assert_eq!(
+            mode(RawConfig {
+                channels: Some(" map ".into()),
+                ..nl(m.path())
+            }),
+            ChannelMode::Map {
+                full_scan_every: DEFAULT_FULL_SCAN_EVERY
+            }
+        );
+        assert_eq!(
+            mode(RawConfig {
+                channels: Some("map".into()),
+                full_scan_every: Some(0),
+                ..nl(m.path())
+            }),
+            ChannelMode::Map { full_scan_every: 0 }
+        );
+        // An empty list means "all", as before.
+        assert_eq!(
+            mode(RawConfig {
+                freq: Some(vec![]),
+                ..nl(m.path())
+            }),
+            ChannelMode::All
+        );
+        // channels and freq together contradict; flags override a file's value first.
+        let p = problems(RawConfig {
+            channels: Some("map".into()),
+            freq: Some(vec![5180]),
+            ..nl(m.path())
+        });
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert!(p[0].contains("contradict"), "{p:?}");
+        let file = RawConfig {
+            channels: Some("map".into()),
+            ..nl(m.path())
+        };
+        let flags = RawConfig {
+            channels: Some("all".into()),
+            ..RawConfig::default()
+        };
+        assert_eq!(mode(file.overlay(flags)), ChannelMode::All);
+        let p = problems(RawConfig {
+            channels: Some("mapped".into()),
+            ..nl(m.path())
+        });
+        assert!(p[0].contains("unknown channels \"mapped\""), "{p:?}");
+        let p = problems(RawConfig {
+            full_scan_every: Some(10),
+            ..nl(m.path())
+        });
+        assert!(p[0].contains("full_scan_every only applies"), "{p:?}");
+        let p = problems(RawConfig {
+            channels: Some("all".into()),
+            full_scan_every: Some(10),
+            ..nl(m.path())
+        });
+        assert!(p[0].contains("full_scan_every only applies"), "{p:?}");
+        // Channel keys with a source that cannot choose channels are an error, not ignored.
+        let p = problems(RawConfig {
+            channels: Some("map".into()),
+            ..sim(m.path())
+        });
+        assert!(p[0].contains("only apply to the nl80211 source"), "{p:?}");
+        // A bad frequency and a bad mode are both reported.
+        let p = problems(RawConfig {
+            channels: Some("some".into()),
+            freq: Some(vec![36]),
+            ..nl(m.path())
+        });
+        assert_eq!(p.len(), 2, "{p:?}");
     }
 
     #[test]
@@ -710,6 +944,7 @@ survey = {map:?}
 interface = "wlan0"
 source = "nl80211"
 freq = [5180, 5200, 2437]
+full_scan_every = 50
 window = 4.5
 min_aps = 4
 method = "paper"
@@ -722,13 +957,35 @@ sim_seed = 9
             map = m.path().display().to_string()
         );
         let raw = RawConfig::from_toml(&toml, Path::new("full.toml")).unwrap();
+        // freq and channels are alternatives: the file above sets freq, so check channels
+        // (and that full_scan_every parses) on a copy with channels instead.
+        let with_map = RawConfig {
+            freq: None,
+            channels: Some("map".into()),
+            ..raw.clone()
+        };
+        let raw = RawConfig {
+            full_scan_every: None,
+            ..raw
+        };
+        assert_eq!(
+            Config::from_raw(with_map).unwrap().source,
+            SourceSpec::Nl80211 {
+                interface: "wlan0".into(),
+                channels: ChannelMode::Map {
+                    full_scan_every: 50
+                }
+            }
+        );
+        let t = RawConfig::from_toml("channels = \"map\"\n", Path::new("c.toml")).unwrap();
+        assert_eq!(t.channels.as_deref(), Some("map"));
         let c = Config::from_raw(raw).unwrap();
         assert_eq!(c.survey.as_deref(), Some(m.path()));
         assert_eq!(
             c.source,
             SourceSpec::Nl80211 {
                 interface: "wlan0".into(),
-                freqs: vec![5180, 5200, 2437]
+                channels: ChannelMode::List(vec![5180, 5200, 2437])
             }
         );
         assert_eq!(c.min_aps, 4);

@@ -19,6 +19,7 @@ use scanner::{ScanError, ScanSource};
 use shm_protocol::Stamps;
 use shm_protocol::pose::{FixReason, FixStatus, PoseFix};
 
+use crate::channels::{MapChannels, ScanPlanner};
 use crate::config::{Config, SourceSpec};
 use crate::control::{ControlSocket, Handler};
 use crate::engine::{Engine, EngineLoader, SolveOptions};
@@ -147,6 +148,8 @@ struct Shared {
     ctl: Sender<Ctl>,
     clients: AtomicU32,
     overwritten: Arc<AtomicU64>,
+    /// The nl80211 source's channel plan (None for replay and simulation).
+    planner: Option<Arc<Mutex<ScanPlanner>>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -189,6 +192,7 @@ impl Shared {
             service: self.service.clone(),
             map: self.map_info(&st),
             clients: self.clients.load(Ordering::Relaxed),
+            channels: self.planner.as_ref().map(|p| lock(p).info()),
         }
     }
 
@@ -338,6 +342,15 @@ fn push_drop_oldest(
     }
 }
 
+/// The channels of a loaded map, when the engine knows its map (test engines do not).
+fn map_channels(engine: &Arc<dyn Engine>) -> Option<MapChannels> {
+    engine
+        .as_any()
+        .downcast_ref::<crate::locate_engine::LocateEngine>()
+        .map(|e| e.map_channels().clone())
+}
+
+#[allow(clippy::too_many_arguments)]
 fn scan_thread(
     mut source: Box<dyn ScanSource>,
     tx: Sender<ScanEvent>,
@@ -346,11 +359,25 @@ fn scan_thread(
     wake: Receiver<()>,
     overwritten: Arc<AtomicU64>,
     lossless: bool,
+    planner: Option<Arc<Mutex<ScanPlanner>>>,
 ) {
     let lossless = lossless.then_some(&*stop);
     let mut backoff = Backoff::new(Duration::from_secs(16));
+    let mut applied: Option<Vec<u32>> = None;
     while !stop.load(Ordering::Relaxed) {
-        let ev = match source.scan() {
+        let kind = planner.as_ref().map(|p| lock(p).next_scan());
+        if let Some(k) = &kind
+            && applied.as_deref() != Some(k.frequencies())
+        {
+            source.set_frequencies(k.frequencies());
+            applied = Some(k.frequencies().to_vec());
+        }
+        let t0 = Instant::now();
+        let result = source.scan();
+        if let (Some(p), Some(k)) = (&planner, &kind) {
+            lock(p).scan_done(k, t0.elapsed().as_secs_f64(), result.as_ref());
+        }
+        let ev = match result {
             Ok(scan) => {
                 backoff.reset();
                 ScanEvent::Scan(scan)
@@ -408,6 +435,16 @@ pub fn run(parts: Parts, handle: DaemonHandle, ctl_rx: Receiver<Ctl>) -> Result<
         map = %id.path, hash = %&id.hash_hex()[..16], aps = id.aps, bssids = id.bssids,
         "map loaded"
     );
+    let planner = match &config.source {
+        SourceSpec::Nl80211 { channels, .. } => {
+            let mut p = ScanPlanner::new(channels.clone());
+            if let Some(mc) = map_channels(&engine) {
+                p.set_map(mc);
+            }
+            Some(Arc::new(Mutex::new(p)))
+        }
+        _ => None,
+    };
     let source_desc = config.source.to_string();
     let source = source(&engine).map_err(|msg| DaemonError::Source {
         source_desc: source_desc.clone(),
@@ -441,6 +478,7 @@ pub fn run(parts: Parts, handle: DaemonHandle, ctl_rx: Receiver<Ctl>) -> Result<
         ctl: ctl_tx.clone(),
         clients: AtomicU32::new(0),
         overwritten: overwritten.clone(),
+        planner: planner.clone(),
     });
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -470,7 +508,7 @@ pub fn run(parts: Parts, handle: DaemonHandle, ctl_rx: Receiver<Ctl>) -> Result<
         std::thread::Builder::new()
             .name("wifiloc-scan".into())
             .spawn(move || {
-                scan_thread(source, scan_tx, rx, st, wake_rx, ow, lossless);
+                scan_thread(source, scan_tx, rx, st, wake_rx, ow, lossless, planner);
                 let _ = done_tx.send(());
             })
             .map_err(|e| DaemonError::Start(format!("scan thread: {e}")))?
@@ -500,7 +538,12 @@ pub fn run(parts: Parts, handle: DaemonHandle, ctl_rx: Receiver<Ctl>) -> Result<
             sd_notify::NotifyState::Status(&format!("starting: scanning with {source_desc}")),
         ],
     );
-    tracing::info!(source = %source_desc, service = %config.service, window_s = config.window.as_secs_f64(), "wifiloc daemon running");
+    let channels = shared
+        .planner
+        .as_ref()
+        .map(|p| lock(p).info().describe())
+        .unwrap_or_else(|| "chosen by the source".into());
+    tracing::info!(source = %source_desc, service = %config.service, window_s = config.window.as_secs_f64(), channels = %channels, "wifiloc daemon running");
 
     let tick_every = sd_notify::watchdog_enabled()
         .filter(|_| notify_systemd)
@@ -753,6 +796,10 @@ impl Loop<'_> {
             Ok(engine) => {
                 let id = engine.identity().clone();
                 tracing::info!(map = %id.path, hash = %&id.hash_hex()[..16], aps = id.aps, "map reloaded");
+                if let (Some(p), Some(mc)) = (&self.shared.planner, map_channels(&engine)) {
+                    // Logs the new channel plan; the scan thread picks it up at its next scan.
+                    lock(p).set_map(mc);
+                }
                 self.engine = engine;
                 let mut st = lock(&self.shared.state);
                 st.map = id;
@@ -882,6 +929,7 @@ mod tests {
             service: "test/x".into(),
             socket: Some(dir.path().join("s.sock")),
             log_format: LogFormat::Human,
+            shm_group: shm_protocol::GroupSharing::default(),
             warnings: vec![],
         };
         let (handle, rx) = control_channel();
@@ -963,6 +1011,147 @@ mod tests {
         assert!(!sock.exists());
     }
 
+    /// Scans that record which channels the daemon asked for before each one.
+    struct FreqScript {
+        asked: Arc<Mutex<Vec<Vec<u32>>>>,
+        current: Vec<u32>,
+        left: u32,
+    }
+    impl ScanSource for FreqScript {
+        fn scan(&mut self) -> Result<scanner::Scan, ScanError> {
+            std::thread::sleep(Duration::from_millis(2));
+            if self.left == 0 {
+                return Err(ScanError::Exhausted);
+            }
+            self.left -= 1;
+            lock(&self.asked).push(self.current.clone());
+            use crate::channels::tests::{A, B, C, scan_of};
+            Ok(scan_of(&[(A, 5180), (B, 5200), (C, 5240)]))
+        }
+        fn describe(&self) -> String {
+            "freq script".into()
+        }
+        fn set_frequencies(&mut self, mhz: &[u32]) -> bool {
+            self.current = mhz.to_vec();
+            true
+        }
+    }
+
+    #[test]
+    fn map_channels_drive_the_scans_show_in_status_and_follow_reloads() {
+        use crate::channels::tests::{A, B, C, map_xml};
+        use crate::channels::{ChannelMode, ChannelsInfo};
+        let dir = tempfile::tempdir().unwrap();
+        let map = dir.path().join("m.osm");
+        let tagged = |f: [&'static str; 3]| {
+            map_xml(
+                &[
+                    (-1, "a", &[A], &[("osmAG:WIFI:Frequency:5180", f[0])]),
+                    (-2, "b", &[B], &[("osmAG:WIFI:Frequency:5200", f[1])]),
+                    (-3, "c", &[C], &[("osmAG:WIFI:Frequency:5220", f[2])]),
+                ],
+                &[],
+            )
+        };
+        std::fs::write(&map, tagged(["5180", "5200", "5220"])).unwrap();
+        let asked = Arc::new(Mutex::new(Vec::new()));
+        let config = Config {
+            map: map.clone(),
+            survey: None,
+            source: SourceSpec::Nl80211 {
+                interface: "wlan0".into(),
+                channels: ChannelMode::Map { full_scan_every: 3 },
+            },
+            window: Duration::from_secs(4),
+            min_aps: 3,
+            method: Method::Robust,
+            service: "test/x".into(),
+            socket: Some(dir.path().join("s.sock")),
+            log_format: LogFormat::Human,
+            shm_group: shm_protocol::GroupSharing::default(),
+            warnings: vec![],
+        };
+        let (handle, rx) = control_channel();
+        let (obs_tx, obs_rx) = unbounded();
+        let a2 = asked.clone();
+        let parts = Parts {
+            config,
+            loader: Arc::new(crate::locate_engine::LocateLoader {
+                min_aps: 3,
+                method: Method::Robust,
+                survey: None,
+            }),
+            source: Box::new(move |_| {
+                Ok(Box::new(FreqScript {
+                    asked: a2,
+                    current: vec![],
+                    left: 8,
+                }) as Box<dyn ScanSource>)
+            }),
+            sink: Box::new(|| {
+                Ok(Box::new(VecSink(Arc::new(Mutex::new(Vec::new())))) as Box<dyn FixSink>)
+            }),
+            observer: Some(obs_tx),
+            handle_signals: false,
+            notify_systemd: false,
+        };
+        let sock = dir.path().join("s.sock");
+        let h2 = handle.clone();
+        let t = std::thread::spawn(move || run(parts, h2, rx));
+        for _ in 0..8 {
+            obs_rx.recv_timeout(Duration::from_secs(30)).unwrap();
+        }
+        let lim = vec![5180, 5200, 5220];
+        // Three limited scans, then a full one, which hears C on 5240: learned from then on.
+        let learned = vec![5180, 5200, 5220, 5240];
+        assert_eq!(
+            *lock(&asked),
+            vec![
+                lim.clone(),
+                lim.clone(),
+                lim.clone(),
+                vec![],
+                learned.clone(),
+                learned.clone(),
+                learned.clone(),
+                vec![]
+            ]
+        );
+        let mut c = crate::control::Client::connect(&sock, Duration::from_secs(20)).unwrap();
+        let status = |c: &mut crate::control::Client| -> ChannelsInfo {
+            let v = c
+                .request(crate::proto::Command::Status)
+                .unwrap()
+                .result
+                .unwrap();
+            let s: StatusInfo = serde_json::from_value(v).unwrap();
+            s.channels.unwrap()
+        };
+        let ch = status(&mut c);
+        assert_eq!(ch.mode, "map");
+        assert_eq!(ch.scanning_mhz, learned);
+        assert_eq!(ch.learned_mhz, vec![5240]);
+        assert_eq!((ch.limited_scans, ch.full_scans), (6, 2));
+        assert!(ch.mean_limited_scan_s.is_some() && ch.mean_full_scan_s.is_some());
+        // A reload recomputes the list (and forgets what the old one learned); an AP without
+        // a channel makes it a full scan with the reason.
+        std::fs::write(&map, tagged(["5180", "5200", "2462"])).unwrap();
+        assert!(c.request(crate::proto::Command::Reload).unwrap().ok);
+        let ch = status(&mut c);
+        assert_eq!(ch.scanning_mhz, vec![2462, 5180, 5200]);
+        assert!(ch.learned_mhz.is_empty());
+        std::fs::write(&map, tagged(["5180", "5200", "5G"])).unwrap();
+        assert!(c.request(crate::proto::Command::Reload).unwrap().ok);
+        let ch = status(&mut c);
+        assert!(ch.all_channels && ch.scanning_mhz.is_empty(), "{ch:?}");
+        assert!(
+            ch.reason.contains("AP node -3 (c): only band tags (5G)"),
+            "{ch:?}"
+        );
+        handle.stop();
+        t.join().unwrap().unwrap();
+    }
+
     #[test]
     fn bad_map_fails_before_start() {
         let dir = tempfile::tempdir().unwrap();
@@ -981,6 +1170,7 @@ mod tests {
             service: "test/x".into(),
             socket: Some(dir.path().join("s.sock")),
             log_format: LogFormat::Human,
+            shm_group: shm_protocol::GroupSharing::default(),
             warnings: vec![],
         };
         let (handle, rx) = control_channel();

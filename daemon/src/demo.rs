@@ -148,6 +148,7 @@ pub fn run_demo(opts: &DemoOptions, out: &mut dyn Write) -> anyhow::Result<DemoS
         service: opts.service.clone(),
         socket: opts.socket.clone(),
         log_format: LogFormat::Human,
+        shm_group: shm_protocol::GroupSharing::default(),
         warnings: Vec::new(),
     };
     let service = opts.service.clone();

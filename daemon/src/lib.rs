@@ -3,6 +3,7 @@
 //! subcommands (`src/cmd/`) are thin wrappers around these modules; tests and benches use them
 //! directly.
 
+pub mod channels;
 pub mod config;
 pub mod control;
 pub mod daemon;
@@ -12,6 +13,7 @@ pub mod locate_engine;
 pub mod logging;
 pub mod proto;
 pub mod publish;
+pub mod reference;
 pub mod report;
 pub mod sim_source;
 pub mod sources;

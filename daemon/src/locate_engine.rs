@@ -19,6 +19,7 @@ use osmag::{MacAddr, Map, MapOptions};
 use sha2::{Digest, Sha256};
 use shm_protocol::pose::FixReason;
 
+use crate::channels::MapChannels;
 use crate::config::Method;
 use crate::engine::{Engine, EngineLoader, Position, Solution, SolveOptions};
 use crate::report::{MapApInfo, MapIdentity};
@@ -37,6 +38,8 @@ pub struct LocateEngine {
     /// The fingerprint baseline, when there is a survey to build it from.
     knn: Option<KnnDb>,
     names: HashMap<i64, Option<String>>,
+    /// The channels the map's APs transmit on (for `channels = "map"`).
+    channels: MapChannels,
 }
 
 impl std::fmt::Debug for LocateEngine {
@@ -73,6 +76,7 @@ impl LocateEngine {
             tracing::warn!("{name}: {w}");
         }
         let hash: [u8; 32] = Sha256::digest(xml.as_bytes()).into();
+        let channels = MapChannels::derive(&map, survey);
         let site = SiteIndex::from_map(&map, WallSource::MapWalls);
         let paper_site = SiteIndex::from_map(&map, WallSource::AreaEdges);
         let aps = known_aps(&map);
@@ -120,6 +124,7 @@ impl LocateEngine {
             radio,
             knn,
             names,
+            channels,
         })
     }
 
@@ -158,6 +163,11 @@ impl LocateEngine {
     /// The site index (geometry for the simulator).
     pub fn site(&self) -> &SiteIndex {
         &self.site
+    }
+
+    /// The channels the map's APs transmit on, derived at load (tags, else the survey).
+    pub fn map_channels(&self) -> &MapChannels {
+        &self.channels
     }
 
     /// The radio map (its calibrated model drives the simulator).

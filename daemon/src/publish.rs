@@ -2,7 +2,21 @@
 //! start-up cleanup that makes a restart after `kill -9` work.
 
 use iceoryx2::prelude::{CallbackProgression, NodeState, SignalHandlingMode, ipc};
-use shm_protocol::{PoseFix, PosePublisher, create_node};
+use shm_protocol::{GroupSharing, PoseFix, PosePublisher, create_node_with};
+
+/// Environment variable naming the group that may subscribe (`wifiloc`, a gid, `auto` or
+/// `off`); until the config file has an `shm_group` key this is how the unit sets it.
+pub const SHM_GROUP_ENV: &str = "WIFILOC_SHM_GROUP";
+
+/// The daemon's group policy: `$WIFILOC_SHM_GROUP` if set, else [`GroupSharing::Auto`]
+/// (share with the group of a setgid iceoryx2 root directory, as `wifiloc.tmpfiles` creates).
+pub fn sharing_from_env() -> Result<GroupSharing, String> {
+    match std::env::var(SHM_GROUP_ENV) {
+        Ok(v) => GroupSharing::parse(&v).map_err(|e| format!("{SHM_GROUP_ENV}={v:?}: {e}")),
+        Err(std::env::VarError::NotPresent) => Ok(GroupSharing::Auto),
+        Err(e) => Err(format!("{SHM_GROUP_ENV}: {e}")),
+    }
+}
 
 use crate::daemon::FixSink;
 
@@ -53,14 +67,36 @@ impl std::fmt::Debug for IceoryxSink {
 }
 
 impl IceoryxSink {
-    /// Cleans up after dead processes, then creates a node (iceoryx2's own signal handling
-    /// off: the daemon handles signals) and the publisher on `service`.
+    /// [`IceoryxSink::open_with`] with the group policy from [`sharing_from_env`].
     pub fn open(service: &str) -> Result<IceoryxSink, String> {
+        IceoryxSink::open_with(service, sharing_from_env()?)
+    }
+
+    /// Cleans up after dead processes, then creates a node (iceoryx2's own signal handling
+    /// off: the daemon handles signals) and the publisher on `service`, sharing its files with
+    /// the group `sharing` resolves to so subscribers of other users in it can connect.
+    pub fn open_with(service: &str, sharing: GroupSharing) -> Result<IceoryxSink, String> {
         remove_stale_resources();
-        let node = create_node("wifiloc-daemon", SignalHandlingMode::Disabled)
-            .map_err(|e| e.to_string())?;
-        let publisher = PosePublisher::new(&node, service).map_err(|e| e.to_string())?;
-        tracing::info!(service, "publishing fixes over iceoryx2");
+        let node = create_node_with(
+            "wifiloc-daemon",
+            SignalHandlingMode::Disabled,
+            iceoryx2::config::Config::global_config(),
+            sharing,
+        )
+        .map_err(|e| e.to_string())?;
+        let publisher =
+            PosePublisher::with_sharing(&node, service, sharing).map_err(|e| e.to_string())?;
+        match publisher.shared_gid() {
+            Some(gid) => tracing::info!(
+                service,
+                gid,
+                "publishing fixes over iceoryx2; subscribers in group {gid} may connect"
+            ),
+            None => tracing::info!(
+                service,
+                "publishing fixes over iceoryx2 (owner-only: subscribers must run as this user)"
+            ),
+        }
         Ok(IceoryxSink {
             publisher,
             _node: node,

@@ -149,6 +149,10 @@ pub struct StatusInfo {
     pub map: MapInfo,
     /// Clients connected to the socket.
     pub clients: u32,
+    /// The nl80211 source's channel plan and scan timings (absent for other sources and from
+    /// daemons that predate it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channels: Option<crate::channels::ChannelsInfo>,
 }
 
 /// One BSSID heard in the last window.

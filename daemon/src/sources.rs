@@ -58,6 +58,14 @@ impl ScanSource for ReopeningNl80211 {
         r
     }
 
+    fn set_frequencies(&mut self, mhz: &[u32]) -> bool {
+        mhz.clone_into(&mut self.opts.frequencies_mhz);
+        if let Some(s) = &mut self.inner {
+            s.set_frequencies(mhz);
+        }
+        true
+    }
+
     fn describe(&self) -> String {
         format!("nl80211 {}", self.interface)
     }
@@ -84,10 +92,13 @@ pub fn source_factory(config: &Config) -> SourceFactory {
     Box::new(
         move |engine: &Arc<dyn Engine>| -> Result<Box<dyn ScanSource>, String> {
             match spec {
-                SourceSpec::Nl80211 { interface, freqs } => Ok(Box::new(ReopeningNl80211::new(
+                SourceSpec::Nl80211 {
+                    interface,
+                    channels,
+                } => Ok(Box::new(ReopeningNl80211::new(
                     &interface,
                     ScanOptions {
-                        frequencies_mhz: freqs,
+                        frequencies_mhz: channels.initial_frequencies(),
                         ..ScanOptions::default()
                     },
                 ))),
@@ -118,6 +129,7 @@ pub fn standard_parts(
     notify_systemd: bool,
 ) -> Parts {
     let service = config.service.clone();
+    let sharing = config.shm_group;
     Parts {
         loader: Arc::new(LocateLoader {
             min_aps: config.min_aps,
@@ -125,7 +137,9 @@ pub fn standard_parts(
             survey: config.survey.clone(),
         }),
         source: source_factory(&config),
-        sink: Box::new(move || Ok(Box::new(IceoryxSink::open(&service)?) as Box<dyn FixSink>)),
+        sink: Box::new(move || {
+            Ok(Box::new(IceoryxSink::open_with(&service, sharing)?) as Box<dyn FixSink>)
+        }),
         config,
         observer,
         handle_signals,

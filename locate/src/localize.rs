@@ -606,6 +606,13 @@ fn paper_solve(
 /// floor), the 3 strongest APs, trilateration, then rounds of wall-compensated re-solves.
 /// Without an oracle floor the strongest AP's level is used; without an oracle building, all
 /// building outlines of that level constrain the solution.
+///
+/// Inputs and rules follow the authors' code exactly (AP triple and RSSIs on 66/66 real points,
+/// wall decisions on 594/594 rounds); the solver does not: each round's weighted-L1 objective is
+/// minimised here, while the authors' SciPy optimisers stop early in a build-dependent way, so
+/// per-point results differ (`wifiloc eval --reference` measures by how much; README explains).
+/// The authors' range/RSSI validity filter is not applied: with three APs it can never keep
+/// fewer than three, so it always falls back to all three.
 pub fn paper(
     site: &SiteIndex,
     index: &ApIndex,

@@ -149,7 +149,9 @@ pub struct AccessPoint {
     pub name: Option<String>,
     /// `osmAG:WiFi:AP:learn`: a surveyed true position used for calibration.
     pub learn: bool,
-    /// All tags of the node, in order (so tools can carry unknown ones along).
+    /// All tags of the node, in order (so tools can carry unknown ones along). Channel tags
+    /// (`osmAG:WIFI:Frequency:<MHz>` = `<MHz>`, or the paper's band form `…:5G` = `5G`) are
+    /// read by the daemon's `channels = "map"` (`daemon/src/channels.rs`), not here.
     pub tags: Vec<(String, String)>,
 }
 

@@ -94,6 +94,12 @@ pub trait ScanSource: Send {
     fn scan(&mut self) -> Result<Scan, ScanError>;
     /// A short human-readable description for logs and status ("nl80211 wlan0", "replay f.jsonl").
     fn describe(&self) -> String;
+    /// Limits the following scans to these channels, MHz (empty = all), so the daemon can
+    /// scan only where its map's APs transmit. Returns false when the source cannot choose
+    /// channels (recordings, simulation), which then keep producing what they have.
+    fn set_frequencies(&mut self, _mhz: &[u32]) -> bool {
+        false
+    }
 }
 
 /// Why a scan failed; each variant says what an operator can do about it.

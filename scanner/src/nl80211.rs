@@ -725,6 +725,11 @@ impl ScanSource for Nl80211Source {
         }
     }
 
+    fn set_frequencies(&mut self, mhz: &[u32]) -> bool {
+        mhz.clone_into(&mut self.opts.frequencies_mhz);
+        true
+    }
+
     fn describe(&self) -> String {
         if self.dump_only {
             format!("nl80211 {} (dump-only: no CAP_NET_ADMIN)", self.ifname)

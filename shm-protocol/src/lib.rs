@@ -23,10 +23,12 @@
 //! # }
 //! ```
 
+pub mod access;
 pub mod clock;
 pub mod pose;
 pub mod service;
 
+pub use access::{GroupShare, GroupSharing};
 pub use clock::Stamps;
 pub use pose::{
     AREA_NAME_CAPACITY, AreaNameError, DecodeError, FixReason, FixStatus, FixSummary, MAP_HASH_LEN,
@@ -38,7 +40,7 @@ pub use service::{
     MAX_NOTIFIERS, MAX_PUBLISHERS, MAX_SUBSCRIBERS, POSE_EVENT_SERVICE_NAME, POSE_SERVICE_NAME,
     PoseEventService, PosePublisher, PoseService, PoseSubscriber, SUBSCRIBER_BUFFER_SIZE,
     SUBSCRIBER_MAX_BORROWED_SAMPLES, SUBSCRIBER_MAX_BUFFER_SIZE, ShmError, WaitOutcome,
-    create_node, event_service_name, open_pose_event_service, open_pose_service,
+    create_node, create_node_with, event_service_name, open_pose_event_service, open_pose_service,
 };
 
 /// Re-export so users need not depend on the exact iceoryx2 version themselves.

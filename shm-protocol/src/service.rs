@@ -30,6 +30,7 @@ use iceoryx2::waitset::{
     WaitSetAttachmentError, WaitSetCreateError, WaitSetRunError, WaitSetRunResult,
 };
 
+use crate::access::{GroupShare, GroupSharing};
 use crate::pose::PoseFix;
 
 /// Default pose service; the daemon's `--service` and `wifiloc watch --service` override it.
@@ -135,9 +136,7 @@ pub enum ShmError {
         source: ServiceNameError,
     },
     /// The pose service exists with a different type or incompatible QoS (other wifiloc version?).
-    #[error(
-        "cannot open or create pose service {name:?}: {source} (an existing service with a different PoseFix version or QoS? remove stale ones with `iox2 service` or restart the daemon)"
-    )]
+    #[error("cannot open or create pose service {name:?}: {source} ({hint})", hint = open_hint(&format!("{source:?}")))]
     PoseService {
         /// Service name.
         name: String,
@@ -146,7 +145,7 @@ pub enum ShmError {
         source: PublishSubscribeOpenOrCreateError,
     },
     /// The event service exists with incompatible settings.
-    #[error("cannot open or create event service {name:?}: {source}")]
+    #[error("cannot open or create event service {name:?}: {source} ({hint})", hint = open_hint(&format!("{source:?}")))]
     EventService {
         /// Service name.
         name: String,
@@ -237,6 +236,53 @@ pub enum ShmError {
         /// What failed.
         detail: String,
     },
+    /// The configured shared-memory group does not exist.
+    #[error("shared-memory group {name:?} does not exist (create it, e.g. with wifiloc.sysusers)")]
+    NoSuchGroup {
+        /// The name asked for.
+        name: String,
+    },
+    /// We cannot hand our files to a group we are not in.
+    #[error(
+        "this process (uid {uid}) is not a member of shared-memory group {gid}, so it cannot give its iceoryx2 files to that group (add it with `usermod -aG`, or run with Group=/SupplementaryGroups=)",
+        uid = rustix::process::geteuid().as_raw()
+    )]
+    NotMember {
+        /// The group.
+        gid: u32,
+    },
+    /// This user may not use the iceoryx2 root directory (not in the daemon's group).
+    #[error(
+        "permission denied on the iceoryx2 directory {path:?} (owner uid {owner}, group {gid}, mode {mode:04o}): this user (uid {uid}) is not allowed to subscribe; add it to group {gid} (`usermod -aG <group> <user>`, then log in again)",
+        uid = rustix::process::geteuid().as_raw()
+    )]
+    RootAccess {
+        /// The root directory.
+        path: std::path::PathBuf,
+        /// Its owner.
+        owner: u32,
+        /// Its group: the one to join.
+        gid: u32,
+        /// Its mode bits.
+        mode: u32,
+    },
+    /// Handing one of our iceoryx2 files to the group failed.
+    #[error("cannot share iceoryx2 file {path:?} with the group: {detail}")]
+    Share {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What failed.
+        detail: String,
+    },
+}
+
+/// What an operator should try when opening a service failed with iceoryx2 reason `reason`.
+fn open_hint(reason: &str) -> &'static str {
+    if reason.contains("InsufficientPermissions") {
+        "the service belongs to another user who does not share it with a group of ours: the daemon needs shm_group and this user must be in that group"
+    } else {
+        "an existing service with a different PoseFix version or QoS? remove stale ones with `iox2 service` or restart the daemon"
+    }
 }
 
 /// Name of the event service that belongs to pose service `pose_service`.
@@ -253,22 +299,91 @@ fn service_name(name: &str) -> Result<ServiceName, ShmError> {
 
 /// Creates this process's iceoryx2 node; `signals` decides whether iceoryx2 installs its own
 /// SIGINT/SIGTERM handler (tools: yes; a daemon with its own signal handling: `Disabled`).
+/// Uses iceoryx2's global config and [`GroupSharing::Auto`].
 pub fn create_node(
     name: &str,
     signals: SignalHandlingMode,
+) -> Result<Node<ipc::Service>, ShmError> {
+    create_node_with(
+        name,
+        signals,
+        iceoryx2::config::Config::global_config(),
+        GroupSharing::Auto,
+    )
+}
+
+/// [`create_node`] with an explicit iceoryx2 config (root path, prefix) and group policy: with
+/// a group, the registry directories are made group-writable (when ours) and the node's own
+/// files are handed to the group, so a peer of another user in that group can see it alive.
+pub fn create_node_with(
+    name: &str,
+    signals: SignalHandlingMode,
+    config: &iceoryx2::config::Config,
+    sharing: GroupSharing,
 ) -> Result<Node<ipc::Service>, ShmError> {
     let node_name = NodeName::new(name).map_err(|source| ShmError::NodeName {
         name: name.to_owned(),
         source,
     })?;
-    NodeBuilder::new()
+    let share = sharing
+        .resolve(config)?
+        .map(|gid| GroupShare::new(config, gid));
+    if let Some(share) = &share {
+        share.prepare_dirs(config)?;
+    }
+    crate::access::check_root_access(config)?;
+    let node = NodeBuilder::new()
         .name(&node_name)
+        .config(config)
         .signal_handling_mode(signals)
         .create::<ipc::Service>()
         .map_err(|source| ShmError::Node {
             name: name.to_owned(),
             source,
-        })
+        })?;
+    if let Some(share) = &share {
+        share.share(&[node.id().value().to_string()])?;
+        tracing::debug!(gid = share.gid(), "iceoryx2 node files shared with group");
+    }
+    Ok(node)
+}
+
+/// Ids (as iceoryx2 writes them into file names) of a node's services.
+fn service_ids(
+    node: &Node<ipc::Service>,
+    pose: &PoseService,
+    event: &PoseEventService,
+) -> Vec<String> {
+    vec![
+        node.id().value().to_string(),
+        pose.service_hash().as_str().to_owned(),
+        pose.unique_service_id().value().to_string(),
+        event.service_hash().as_str().to_owned(),
+        event.unique_service_id().value().to_string(),
+    ]
+}
+
+/// The group sharer for a port on `node`, if `sharing` resolves to a group.
+fn port_share(
+    node: &Node<ipc::Service>,
+    sharing: GroupSharing,
+) -> Result<Option<GroupShare>, ShmError> {
+    Ok(sharing
+        .resolve(node.config())?
+        .map(|gid| GroupShare::new(node.config(), gid)))
+}
+
+/// Runs `share` over `ids` if there is a sharer.
+fn share_files(share: &Option<GroupShare>, ids: &[String]) -> Result<(), ShmError> {
+    if let Some(share) = share {
+        let n = share.share(ids)?;
+        tracing::trace!(
+            files = n,
+            gid = share.gid(),
+            "iceoryx2 files shared with group"
+        );
+    }
+    Ok(())
 }
 
 /// Opens (or creates) the pose publish-subscribe service with the one agreed QoS; use this on
@@ -321,6 +436,8 @@ pub struct PosePublisher {
     publisher: Publisher<ipc::Service, PoseFix, ()>,
     notifier: Notifier<ipc::Service>,
     known_subscribers: usize,
+    share: Option<GroupShare>,
+    ids: Vec<String>,
 }
 
 impl std::fmt::Debug for PosePublisher {
@@ -333,11 +450,26 @@ impl std::fmt::Debug for PosePublisher {
 }
 
 impl PosePublisher {
-    /// Opens both services and creates the publisher and notifier ports.
+    /// Opens both services and creates the publisher and notifier ports
+    /// ([`GroupSharing::Auto`]).
     pub fn new(node: &Node<ipc::Service>, pose_service: &str) -> Result<PosePublisher, ShmError> {
+        PosePublisher::with_sharing(node, pose_service, GroupSharing::Auto)
+    }
+
+    /// [`PosePublisher::new`] with an explicit group policy; with a group, every file of these
+    /// services and ports that we create is handed to it right after creation (data segment
+    /// group read-only), and again whenever subscribers come or go (new connections).
+    pub fn with_sharing(
+        node: &Node<ipc::Service>,
+        pose_service: &str,
+        sharing: GroupSharing,
+    ) -> Result<PosePublisher, ShmError> {
         let name = pose_service.to_owned();
+        let share = port_share(node, sharing)?;
         let service = open_pose_service(node, pose_service)?;
         let event = open_pose_event_service(node, pose_service)?;
+        let mut ids = service_ids(node, &service, &event);
+        share_files(&share, &ids)?;
         let publisher =
             service
                 .publisher_builder()
@@ -346,6 +478,9 @@ impl PosePublisher {
                     name: name.clone(),
                     source,
                 })?;
+        ids.push(publisher.id().value().to_string());
+        // before the notifier: its "publisher started" event is what wakes waiting subscribers
+        share_files(&share, &ids)?;
         let notifier = event
             .notifier_builder()
             .default_event_id(EventId::new(EVENT_NEW_FIX))
@@ -354,8 +489,10 @@ impl PosePublisher {
                 name: event_service_name(&name),
                 source,
             })?;
+        ids.push(notifier.id().value().to_string());
+        share_files(&share, &ids)?;
         let known_subscribers = service.dynamic_config().number_of_subscribers();
-        tracing::debug!(service = %name, "pose publisher ready");
+        tracing::debug!(service = %name, group = ?share.as_ref().map(GroupShare::gid), "pose publisher ready");
         Ok(PosePublisher {
             name,
             service,
@@ -363,7 +500,14 @@ impl PosePublisher {
             publisher,
             notifier,
             known_subscribers,
+            share,
+            ids,
         })
+    }
+
+    /// The group our files are shared with (`None`: owner-only).
+    pub fn shared_gid(&self) -> Option<u32> {
+        self.share.as_ref().map(GroupShare::gid)
     }
 
     /// The pose service name this publisher sends on.
@@ -382,7 +526,12 @@ impl PosePublisher {
                 name: self.name.clone(),
                 source,
             })?;
-        self.known_subscribers = self.service.dynamic_config().number_of_subscribers();
+        let now = self.service.dynamic_config().number_of_subscribers();
+        if now != self.known_subscribers {
+            // the send connected new subscribers: share any connection we created
+            share_files(&self.share, &self.ids)?;
+        }
+        self.known_subscribers = now;
         self.notify()?;
         Ok(delivered)
     }
@@ -402,6 +551,7 @@ impl PosePublisher {
                 name: self.name.clone(),
                 source,
             })?;
+        share_files(&self.share, &self.ids)?;
         self.known_subscribers = now;
         if grew {
             self.notify()?;
@@ -447,6 +597,9 @@ pub struct PoseSubscriber {
     listener: Listener<ipc::Service>,
     subscriber: Subscriber<ipc::Service, PoseFix, ()>,
     signals: SignalHandlingMode,
+    share: Option<GroupShare>,
+    ids: Vec<String>,
+    known_publishers: std::cell::Cell<usize>,
 }
 
 impl std::fmt::Debug for PoseSubscriber {
@@ -458,11 +611,27 @@ impl std::fmt::Debug for PoseSubscriber {
 }
 
 impl PoseSubscriber {
-    /// Opens both services (creating them if the daemon is not up yet) and connects.
+    /// Opens both services (creating them if the daemon is not up yet) and connects
+    /// ([`GroupSharing::Auto`]: shares with the daemon's group when the iceoryx2 root directory
+    /// says so).
     pub fn new(node: &Node<ipc::Service>, pose_service: &str) -> Result<PoseSubscriber, ShmError> {
+        PoseSubscriber::with_sharing(node, pose_service, GroupSharing::Auto)
+    }
+
+    /// [`PoseSubscriber::new`] with an explicit group policy. A subscriber of another user
+    /// must share too: the daemon writes into our listener's event socket and connection queue,
+    /// and checks our node's liveness.
+    pub fn with_sharing(
+        node: &Node<ipc::Service>,
+        pose_service: &str,
+        sharing: GroupSharing,
+    ) -> Result<PoseSubscriber, ShmError> {
         let name = pose_service.to_owned();
+        let share = port_share(node, sharing)?;
         let service = open_pose_service(node, pose_service)?;
         let event = open_pose_event_service(node, pose_service)?;
+        let mut ids = service_ids(node, &service, &event);
+        share_files(&share, &ids)?;
         let listener = event
             .listener_builder()
             .create()
@@ -470,6 +639,8 @@ impl PoseSubscriber {
                 name: event_service_name(&name),
                 source,
             })?;
+        ids.push(listener.id().value().to_string());
+        share_files(&share, &ids)?;
         let subscriber = service
             .subscriber_builder()
             .buffer_size(SUBSCRIBER_BUFFER_SIZE)
@@ -478,6 +649,9 @@ impl PoseSubscriber {
                 name: name.clone(),
                 source,
             })?;
+        ids.push(subscriber.id().value().to_string());
+        share_files(&share, &ids)?;
+        let known_publishers = service.dynamic_config().number_of_publishers();
         Ok(PoseSubscriber {
             name,
             service,
@@ -485,7 +659,25 @@ impl PoseSubscriber {
             listener,
             subscriber,
             signals: node.signal_handling_mode(),
+            share,
+            ids,
+            known_publishers: std::cell::Cell::new(known_publishers),
         })
+    }
+
+    /// The group our files are shared with (`None`: owner-only).
+    pub fn shared_gid(&self) -> Option<u32> {
+        self.share.as_ref().map(GroupShare::gid)
+    }
+
+    /// Shares connections we may have created to a publisher that appeared since last time.
+    fn reshare_on_new_publisher(&self) -> Result<(), ShmError> {
+        let now = self.service.dynamic_config().number_of_publishers();
+        if now != self.known_publishers.get() {
+            self.known_publishers.set(now);
+            share_files(&self.share, &self.ids)?;
+        }
+        Ok(())
     }
 
     /// The pose service name this subscriber listens on.
@@ -599,6 +791,7 @@ impl PoseSubscriber {
     }
 
     fn has_samples(&self) -> Result<bool, ShmError> {
+        self.reshare_on_new_publisher()?;
         self.subscriber
             .has_samples()
             .map_err(|source| ShmError::Connections {

@@ -3,13 +3,14 @@
 # in qemu (TCG) with mac80211_hwsim, starts hostapd APs on some simulated radios with known TX
 # powers, scans from another radio inside the guest, and asserts on the host what the scan saw.
 #
-# Usage: tests/hwsim/run.sh [--scenario scan|daemon|all] [--scanner wifiloc|iw] [--help]
+# Usage: tests/hwsim/run.sh [--scenario scan|daemon|channels|all] [--scanner wifiloc|iw] [--help]
 #
 # Environment:
 #   WIFILOC_HWSIM_CACHE       cache for downloads, the unpacked kernel and run logs
 #                             (default: <repo>/target/hwsim-cache)
 #   WIFILOC_HWSIM_SCENARIOS   default for --scenario (default: scan; "daemon" or "all" add the
-#                             daemon end-to-end scenario of issue 6)
+#                             daemon end-to-end scenario of issue 6; "channels" compares
+#                             channels = "map" with full scans)
 #   WIFILOC_HWSIM_BIN         use this wifiloc binary instead of building one
 #   WIFILOC_HWSIM_TARGET_DIR  cargo target dir for the static build (default: <repo>/target/hwsim)
 #   WIFILOC_HWSIM_SKIP_APT=1  never call apt (packages must already be installed)
@@ -35,7 +36,7 @@ die() {
   exit 1
 }
 
-usage() { sed -n '2,23p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 
 SCENARIOS=${WIFILOC_HWSIM_SCENARIOS:-scan}
 SCANNER=wifiloc
@@ -49,10 +50,10 @@ while [ $# -gt 0 ]; do
   *) echo "hwsim: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
-case "$SCENARIOS" in all) SCENARIOS="scan daemon" ;; esac
+case "$SCENARIOS" in all) SCENARIOS="scan daemon channels" ;; esac
 SCENARIOS=${SCENARIOS//,/ }
 for s in $SCENARIOS; do
-  case "$s" in scan | daemon) ;; *) echo "hwsim: unknown scenario '$s' (scan, daemon, all)" >&2; exit 2 ;; esac
+  case "$s" in scan | daemon | channels) ;; *) echo "hwsim: unknown scenario '$s' (scan, daemon, channels, all)" >&2; exit 2 ;; esac
 done
 case "$SCANNER" in wifiloc | iw) ;; *) echo "hwsim: --scanner must be wifiloc or iw" >&2; exit 2 ;; esac
 

@@ -18,6 +18,7 @@ use locate::survey::Survey;
 use locate::window::WindowOptions;
 use osmag::{Map, MapOptions};
 use serde::Serialize;
+use wifiloc::reference::{ReferenceFix, parse_reference};
 
 /// `println!` that reports a closed stdout (e.g. `| head`) as an error instead of panicking.
 macro_rules! outln {
@@ -108,6 +109,14 @@ pub struct EvalArgs {
     /// Evaluate only the test node with this id (debugging).
     #[arg(long)]
     pub only: Option<i64>,
+    /// Another implementation's per-point output on the same test file (the authors'
+    /// `reference_fixes_*.json`, or our own `--fixes` JSON lines): shown as a row of the table,
+    /// and every method is compared with it point by point.
+    #[arg(long, value_name = "FILE")]
+    pub reference: Option<PathBuf>,
+    /// Label of the reference row (default: "reference: FILE NAME").
+    #[arg(long, value_name = "TEXT", requires = "reference")]
+    pub reference_label: Option<String>,
 }
 
 /// Everything the online methods need, loaded once.
@@ -243,8 +252,94 @@ pub struct Summary {
     pub no_fix: usize,
     /// Median solve time, µs.
     pub median_solve_us: f64,
-    /// Fraction of true positions inside the fix's 95 % ellipse.
+    /// Fraction of true positions inside the fix's 95 % ellipse (NaN → null: no covariances).
     pub coverage95: f64,
+    /// Point-by-point agreement with `--reference`, when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub agreement: Option<Agreement>,
+}
+
+/// How closely a method's fixes follow the reference's, over points both fixed.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Agreement {
+    /// Points both fixed.
+    pub n: usize,
+    /// Points whose fixes are within 5 cm of each other (the same solution).
+    pub within_5cm: usize,
+    /// Points within 0.5 m.
+    pub within_50cm: usize,
+    /// Points on the same level.
+    pub same_level: usize,
+    /// Median distance between the two fixes, m.
+    pub median_m: f64,
+    /// Mean distance between the two fixes, m.
+    pub mean_m: f64,
+}
+
+/// The reference's fixes as evaluated points of the test set, keyed by position in `test`.
+fn reference_results(
+    refs: &[ReferenceFix],
+    test: &Survey,
+    frame: &osmag::LocalFrame,
+) -> Vec<PointResult> {
+    test.poses
+        .iter()
+        .map(|pose| {
+            let r = refs
+                .binary_search_by_key(&pose.id, |r| r.id)
+                .ok()
+                .map(|i| &refs[i]);
+            let xy = r
+                .and_then(|r| r.lat_lon)
+                .map(|(lat, lon)| frame.to_local(lat, lon));
+            PointResult {
+                id: pose.id,
+                lat: r.and_then(|r| r.lat_lon).map(|x| x.0),
+                lon: r.and_then(|r| r.lat_lon).map(|x| x.1),
+                level: r.and_then(|r| r.level),
+                err_m: xy
+                    .map(|xy| ((xy[0] - pose.xy[0]).powi(2) + (xy[1] - pose.xy[1]).powi(2)).sqrt()),
+                true_level: pose.level,
+                true_xy: pose.xy,
+                xy,
+                cov: None,
+                no_fix: match r {
+                    None => Some("not in the reference file".into()),
+                    Some(r) if r.lat_lon.is_none() => Some("no fix in the reference".into()),
+                    Some(_) => None,
+                },
+                solve_us: r.and_then(|r| r.seconds).map_or(f64::NAN, |t| t * 1e6),
+            }
+        })
+        .collect()
+}
+
+fn agreement(ours: &[PointResult], reference: &[PointResult]) -> Agreement {
+    let mut d = Vec::new();
+    let mut same_level = 0;
+    for (a, b) in ours.iter().zip(reference) {
+        debug_assert_eq!(a.id, b.id);
+        if let (Some(p), Some(q)) = (a.xy, b.xy) {
+            d.push(((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt());
+            same_level += usize::from(a.level == b.level);
+        }
+    }
+    let within = |m: f64| d.iter().filter(|&&x| x <= m).count();
+    let stats = ErrorStats::of(&d);
+    let mut sorted = d.clone();
+    sorted.sort_by(f64::total_cmp);
+    Agreement {
+        n: d.len(),
+        within_5cm: within(0.05),
+        within_50cm: within(0.5),
+        same_level,
+        median_m: if sorted.is_empty() {
+            f64::NAN
+        } else {
+            locate::metrics::percentile_sorted(&sorted, 50.0)
+        },
+        mean_m: stats.mean,
+    }
 }
 
 fn summarize(method: &str, res: &[PointResult]) -> Summary {
@@ -255,7 +350,11 @@ fn summarize(method: &str, res: &[PointResult]) -> Summary {
         .iter()
         .filter(|r| r.level == Some(r.true_level))
         .count();
-    let mut t: Vec<f64> = res.iter().map(|r| r.solve_us).collect();
+    let mut t: Vec<f64> = res
+        .iter()
+        .map(|r| r.solve_us)
+        .filter(|t| t.is_finite())
+        .collect();
     t.sort_by(f64::total_cmp);
     let cov_pairs: Vec<(P2, [[f64; 2]; 2])> = fixed
         .iter()
@@ -279,11 +378,12 @@ fn summarize(method: &str, res: &[PointResult]) -> Summary {
         },
         no_fix: res.len() - fixed.len(),
         median_solve_us: if t.is_empty() {
-            0.0
+            f64::NAN
         } else {
             locate::metrics::percentile_sorted(&t, 50.0)
         },
         coverage95: coverage95(&cov_pairs),
+        agreement: None,
     }
 }
 
@@ -312,26 +412,7 @@ fn run_method(
             MethodArg::Centroid => loc.solve_with(Method::Centroid, &w, &oracle),
             MethodArg::Knn => {
                 let db = knn.context("knn needs --fingerprints DB (or --survey)")?;
-                match db.locate(&w) {
-                    Some(k) => Ok(Fix {
-                        method: "knn".into(),
-                        xy: k.xy,
-                        lat_lon: solver.site.wgs84(k.xy),
-                        level: k.level,
-                        floor_confidence: k.level_share,
-                        area: solver.site.area_name(k.level, k.xy).map(str::to_owned),
-                        cov: k.cov,
-                        aps_used: Vec::new(),
-                        residual_db: 0.0,
-                        counts: Default::default(),
-                    }),
-                    None => Err(NoFix {
-                        reason: locate::localize::NoFixReason::OnlyUnknown {
-                            heard: w.bss.len() as u32,
-                        },
-                        counts: Default::default(),
-                    }),
-                }
+                knn_fix(db, &solver.site, &w)
             }
             MethodArg::All => unreachable_all()?,
         };
@@ -371,6 +452,30 @@ fn run_method(
     Ok(out)
 }
 
+/// A k-NN answer as a fix (the baseline has no AP list or residual of its own).
+fn knn_fix(db: &KnnDb, site: &SiteIndex, w: &locate::window::Window) -> Result<Fix, NoFix> {
+    match db.locate(w) {
+        Some(k) => Ok(Fix {
+            method: "knn".into(),
+            xy: k.xy,
+            lat_lon: site.wgs84(k.xy),
+            level: k.level,
+            floor_confidence: k.level_share,
+            area: site.area_name(k.level, k.xy).map(str::to_owned),
+            cov: k.cov,
+            aps_used: Vec::new(),
+            residual_db: 0.0,
+            counts: Default::default(),
+        }),
+        None => Err(NoFix {
+            reason: locate::localize::NoFixReason::OnlyUnknown {
+                heard: w.bss.len() as u32,
+            },
+            counts: Default::default(),
+        }),
+    }
+}
+
 fn unreachable_all() -> anyhow::Result<Result<Fix, NoFix>> {
     anyhow::bail!("internal: 'all' is expanded before running")
 }
@@ -390,9 +495,10 @@ fn print_table(rows: &[Summary]) -> std::io::Result<()> {
         "cov95",
         "solve µs"
     )?;
+    let or_dash = |v: f64, text: String| if v.is_finite() { text } else { "-".into() };
     for s in rows {
         outln!(
-            "{:<28} {:>4} {:>9.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>6.1}% {:>6} {:>6.0}% {:>9.1}",
+            "{:<28} {:>4} {:>9.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>6.1}% {:>6} {:>7} {:>9}",
             s.method,
             s.n,
             s.mean_m,
@@ -402,9 +508,45 @@ fn print_table(rows: &[Summary]) -> std::io::Result<()> {
             s.max_m,
             100.0 * s.floor_accuracy,
             s.no_fix,
-            100.0 * s.coverage95,
-            s.median_solve_us
+            or_dash(s.coverage95, format!("{:.0}%", 100.0 * s.coverage95)),
+            or_dash(s.median_solve_us, format!("{:.1}", s.median_solve_us)),
         )?;
+    }
+    let with_agreement: Vec<(&Summary, &Agreement)> = rows
+        .iter()
+        .filter_map(|s| Some((s, s.agreement.as_ref()?)))
+        .collect();
+    if let Some(label) = rows
+        .iter()
+        .find(|s| s.agreement.is_none())
+        .filter(|_| !with_agreement.is_empty())
+    {
+        outln!(
+            "\nagreement with {} (fixes compared point by point):",
+            label.method
+        )?;
+        outln!(
+            "{:<28} {:>4} {:>8} {:>8} {:>8} {:>10} {:>9}",
+            "method",
+            "n",
+            "≤ 5 cm",
+            "≤ 0.5 m",
+            "level",
+            "median (m)",
+            "mean (m)"
+        )?;
+        for (s, a) in with_agreement {
+            outln!(
+                "{:<28} {:>4} {:>8} {:>8} {:>8} {:>10.2} {:>9.2}",
+                s.method,
+                a.n,
+                a.within_5cm,
+                a.within_50cm,
+                a.same_level,
+                a.median_m,
+                a.mean_m
+            )?;
+        }
     }
     Ok(())
 }
@@ -647,23 +789,60 @@ fn run_sim(solver: &Solver, a: &EvalArgs) -> anyhow::Result<ExitCode> {
     }
     let crb_rmse = (crb.iter().sum::<f64>() / crb.len().max(1) as f64).sqrt();
     let s = summarize(&format!("robust, simulated σ={} dB", a.sim_sigma), &res);
-    let c = summarize("centroid, simulated", &{
-        let loc = Localizer::new(&solver.site, index.clone(), radio.clone());
+    // The baselines on the same simulated scans: the paper's method with its published
+    // parameters and with the simulation's true model (its best case), the centroid, and k-NN
+    // with the simulated survey as its fingerprint database.
+    let run = |method: Method, paper: Option<&PathLoss>| -> Vec<PointResult> {
+        let mut loc = Localizer::new(&solver.site, index.clone(), radio.clone())
+            .with_paper_site(&solver.paper_site);
+        loc.centroid.k = a.centroid_k;
+        if let Some(m) = paper {
+            loc.paper.rssi0 = m.rssi0;
+            loc.paper.n = m.n;
+            loc.paper.wall_db = m.wall_db;
+        }
         test.poses
             .iter()
             .map(|pose| {
                 let w = pose_window(&pose.readings, &wopts);
                 let t = Instant::now();
-                let f = loc.solve_with(Method::Centroid, &w, &Oracle::default());
+                let f = loc.solve_with(method, &w, &Oracle::default());
                 point_result(pose, f, t.elapsed().as_secs_f64() * 1e6)
             })
-            .collect::<Vec<_>>()
-    });
+            .collect()
+    };
+    let c = summarize(
+        &format!("centroid (k={}), simulated", a.centroid_k),
+        &run(Method::Centroid, None),
+    );
+    let paper_pub = summarize("paper (its parameters)", &run(Method::Paper, None));
+    let paper_true = summarize("paper (true sim model)", &run(Method::Paper, Some(&truth)));
+    let knn = {
+        let db = KnnDb::build(
+            &survey,
+            KnnOptions {
+                k: a.knn_k,
+                ..KnnOptions::default()
+            },
+        );
+        let res: Vec<PointResult> = test
+            .poses
+            .iter()
+            .map(|pose| {
+                let w = pose_window(&pose.readings, &wopts);
+                let t = Instant::now();
+                let f = knn_fix(&db, &solver.site, &w);
+                point_result(pose, f, t.elapsed().as_secs_f64() * 1e6)
+            })
+            .collect();
+        summarize(&format!("knn (k={}), simulated", a.knn_k), &res)
+    };
     if a.json {
         outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
-                "robust": s, "centroid": c, "crb_rmse_m": crb_rmse,
+                "robust": s, "centroid": c, "paper": paper_pub, "paper_true_model": paper_true,
+                "knn": knn, "crb_rmse_m": crb_rmse,
                 "rmse_over_crb": s.rmse_m / crb_rmse,
                 "calibration": radio.calibration().model,
             }))?
@@ -678,7 +857,7 @@ fn run_sim(solver: &Solver, a: &EvalArgs) -> anyhow::Result<ExitCode> {
             truth,
             radio.calibration().model
         )?;
-        print_table(&[s.clone(), c])?;
+        print_table(&[paper_pub, paper_true, c, knn, s.clone()])?;
         outln!(
             "Cramér–Rao bound (RMSE, same geometry and APs): {:.2} m; ours RMSE / CRB = {:.2}",
             crb_rmse,
@@ -781,11 +960,48 @@ pub fn run(a: EvalArgs) -> anyhow::Result<ExitCode> {
             a.oracle_building,
         )]
     };
+    let reference = match &a.reference {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading reference fixes {}", p.display()))?;
+            let refs = parse_reference(&text, &p.display().to_string())?;
+            let unknown: Vec<i64> = refs
+                .iter()
+                .map(|r| r.id)
+                .filter(|id| !test.poses.iter().any(|q| q.id == *id))
+                .collect();
+            if !unknown.is_empty() && a.only.is_none() {
+                eprintln!(
+                    "warning: {}: {} reference fixes are not test points of {} and are ignored (e.g. node {})",
+                    p.display(),
+                    unknown.len(),
+                    test_path.display(),
+                    unknown[0]
+                );
+            }
+            let label = a.reference_label.clone().unwrap_or_else(|| {
+                format!(
+                    "reference: {}",
+                    p.file_name().map_or_else(
+                        || p.display().to_string(),
+                        |f| f.to_string_lossy().into_owned()
+                    )
+                )
+            });
+            Some((label, reference_results(&refs, &test, solver.map.frame())))
+        }
+        None => None,
+    };
     let mut summaries = Vec::new();
+    if let Some((label, res)) = &reference {
+        summaries.push(summarize(label, res));
+    }
     let mut last = Vec::new();
     for (label, m, of, ob) in &runs {
         let res = run_method(&solver, &loc, knn_db.as_ref(), &test, *m, *of, *ob)?;
-        summaries.push(summarize(label, &res));
+        let mut s = summarize(label, &res);
+        s.agreement = reference.as_ref().map(|(_, r)| agreement(&res, r));
+        summaries.push(s);
         last = res;
     }
     if let Some(p) = &a.fixes {

@@ -20,6 +20,9 @@ use locate::selfcal::{SelfCalOptions, self_calibrate};
 use locate::survey::{KnownAp, Survey, known_aps_from_map, survey_from_map};
 use osmag::{MacAddr, Map, MapOptions, NewAccessPoint};
 use serde::Serialize;
+use wifiloc::channels::{
+    FrequencyTag, HeardFrequencies, MapChannels, MapPlan, frequency_tag_pairs, frequency_tags,
+};
 
 /// Estimator choice on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -211,6 +214,8 @@ pub fn obtain_model(
 #[derive(Serialize)]
 struct PlacedJson {
     bssids: Vec<String>,
+    /// Channels its BSSIDs were heard on (written as osmAG:WIFI:Frequency:<MHz> tags).
+    freqs_mhz: Vec<u32>,
     lat: f64,
     lon: f64,
     level: i32,
@@ -361,6 +366,46 @@ fn ap_tags(e: &ApEstimate, model: &SignalModel) -> Vec<(String, String)> {
     t
 }
 
+/// Adds `osmAG:WIFI:Frequency:<MHz>` tags to the AP nodes the output keeps from the survey
+/// (learn APs) that have no channel tags yet, from the frequencies the survey heard them at.
+/// Returns the new map and how many nodes were tagged.
+fn tag_kept_aps(map: Map, heard: &HeardFrequencies) -> anyhow::Result<(Map, usize)> {
+    let mut doc = map.document().clone();
+    let mut tagged = 0;
+    for ap in map.access_points() {
+        if ap.tags.iter().any(|(k, _)| k == "wifiloc:method") {
+            continue; // placed by this run: tagged when it was made
+        }
+        let has_channels = frequency_tags(&ap.tags)
+            .iter()
+            .any(|t| matches!(t, FrequencyTag::Channel(_)));
+        let f = heard.of(ap.bssids.iter().map(|b| b.0));
+        if has_channels || f.is_empty() {
+            continue;
+        }
+        let Some(mut node) = doc
+            .elements_named("node")
+            .find(|e| e.attr("id").and_then(|s| s.trim().parse::<i64>().ok()) == Some(ap.node_id))
+            .cloned()
+        else {
+            bail!(
+                "AP node {} is in the map's view but not in its document",
+                ap.node_id
+            );
+        };
+        for (k, v) in frequency_tag_pairs(&f) {
+            node.push_tag(&k, &v);
+        }
+        doc.replace_node(ap.node_id, node);
+        tagged += 1;
+    }
+    if tagged == 0 {
+        return Ok((map, 0));
+    }
+    let out = Map::from_document(doc, map.source_name(), map.options())?;
+    Ok((out, tagged))
+}
+
 /// Runs `wifiloc map-aps`.
 pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
     let t0 = Instant::now();
@@ -395,25 +440,46 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let frame = s.map.frame();
+    // The channels each AP was heard on, so the daemon's `channels = "map"` can scan only
+    // those even when the fingerprints are dropped. Raw fingerprints, not the cleaned survey:
+    // a reading the hygiene rules refuse still shows on which channel the BSSID transmits.
+    let heard = HeardFrequencies::from_fingerprints(s.map.fingerprints());
+    let freqs: Vec<_> = mapping
+        .placed
+        .iter()
+        .map(|e| heard.of(e.group.bssids.iter().map(|b| b.0)))
+        .collect();
     let new: Vec<NewAccessPoint> = mapping
         .placed
         .iter()
-        .map(|e| {
+        .zip(&freqs)
+        .map(|(e, f)| {
             let (lat, lon) = frame.to_wgs84(e.xy);
+            let mut extra_tags = ap_tags(e, &model);
+            extra_tags.extend(frequency_tag_pairs(f));
             NewAccessPoint {
                 lat,
                 lon,
                 level: e.level,
                 bssids: e.group.bssids.clone(),
                 name: None,
-                extra_tags: ap_tags(e, &model),
+                extra_tags,
             }
         })
         .collect();
-    let mut out_map = s
+    let out_map = s
         .map
         .with_access_points(&new, true)
         .with_context(|| format!("cannot add the APs to {}", a.survey.display()))?;
+    let (mut out_map, learn_tagged) = tag_kept_aps(out_map, &heard)
+        .with_context(|| format!("cannot tag the kept APs of {}", a.survey.display()))?;
+    let untagged = freqs.iter().filter(|f| f.is_empty()).count();
+    if untagged > 0 {
+        tracing::warn!(
+            "{untagged} placed APs were heard without any frequency: no channel tags for them, so a \
+             daemon with channels = \"map\" will scan every channel"
+        );
+    }
     if a.drop_fingerprints {
         out_map = out_map
             .without_fingerprints()
@@ -464,8 +530,10 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
                 .placed
                 .iter()
                 .zip(&new)
-                .map(|(e, n)| PlacedJson {
+                .zip(&freqs)
+                .map(|((e, n), f)| PlacedJson {
                     bssids: e.group.bssids.iter().map(|b| b.0.to_string()).collect(),
+                    freqs_mhz: f.iter().copied().collect(),
                     lat: n.lat,
                     lon: n.lon,
                     level: e.level,
@@ -526,6 +594,25 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
         for (r, n) in &by_reason {
             println!("  skipped ({r}): {n}");
         }
+        println!(
+            "channels: {} placed APs tagged with the channels they were heard on ({} without a \
+             frequency){}; a daemon with channels = \"map\" scans {}",
+            freqs.len() - untagged,
+            untagged,
+            if learn_tagged > 0 {
+                format!(", plus {learn_tagged} kept learn APs")
+            } else {
+                String::new()
+            },
+            match MapChannels::derive(&out_map, None).plan() {
+                MapPlan::Limited(f, _) => format!(
+                    "{} channels: {} MHz",
+                    f.len(),
+                    f.iter().map(u32::to_string).collect::<Vec<_>>().join(",")
+                ),
+                MapPlan::Full(why) => format!("every channel: {why}"),
+            }
+        );
         if let Some(t) = truth_error {
             println!(
                 "AP error vs truth: n {} mean {:.2} m, std {:.2}, p95 {:.2}, max {:.2}",

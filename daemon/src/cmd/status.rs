@@ -124,6 +124,17 @@ fn print_status(s: &StatusInfo, version: &str) {
         s.map.reloads,
         s.map.reload_failures
     );
+    if let Some(c) = &s.channels {
+        println!("  channels   {}", c.describe());
+        let mean = |m: Option<f64>| m.map_or("-".to_string(), |v| format!("{v:.2} s"));
+        println!(
+            "  scan time  {} channel-limited scans (mean {}), {} full scans (mean {})",
+            c.limited_scans,
+            mean(c.mean_limited_scan_s),
+            c.full_scans,
+            mean(c.mean_full_scan_s)
+        );
+    }
     if let Some(f) = &s.last_fix {
         println!("  last fix   {}", wifiloc::daemon::describe(f));
     }

@@ -8,7 +8,9 @@ use std::time::Duration;
 
 use anyhow::Context;
 use shm_protocol::iceoryx2::prelude::{LogLevel, SignalHandlingMode, set_log_level_from_env_or};
-use shm_protocol::{POSE_SERVICE_NAME, PoseFix, PoseSubscriber, WaitOutcome, create_node};
+use shm_protocol::{
+    GroupSharing, POSE_SERVICE_NAME, PoseFix, PoseSubscriber, WaitOutcome, create_node_with,
+};
 
 /// Arguments of `wifiloc watch`.
 #[derive(Debug, clap::Args)]
@@ -25,6 +27,10 @@ pub struct WatchArgs {
     /// Give up with exit code 2 if no message arrives for this many seconds.
     #[arg(long, value_name = "SECONDS")]
     timeout: Option<f64>,
+    /// Group to share this subscriber's iceoryx2 files with when the daemon runs as another
+    /// user (group name, gid, `auto` = the setgid iceoryx2 root directory's group, or `off`).
+    #[arg(long, value_name = "GROUP", default_value = "auto")]
+    shm_group: String,
 }
 
 /// Runs the subscription loop until `--count`, `--timeout`, Ctrl-C/SIGTERM or a closed stdout.
@@ -36,14 +42,18 @@ pub fn run(args: WatchArgs) -> anyhow::Result<ExitCode> {
     };
     // iceoryx2 logs to stderr on its own; keep it quiet unless IOX2_LOG_LEVEL asks otherwise.
     set_log_level_from_env_or(LogLevel::Error);
+    let sharing = GroupSharing::parse(&args.shm_group)
+        .with_context(|| format!("--shm-group {:?}", args.shm_group))?;
     // iceoryx2's handler turns Ctrl-C / SIGTERM into WaitOutcome::Interrupted: a clean exit
     // that drops the subscriber and node, releasing their shared-memory resources.
-    let node = create_node(
+    let node = create_node_with(
         &format!("wifiloc-watch-{}", std::process::id()),
         SignalHandlingMode::HandleTerminationRequests,
+        shm_protocol::iceoryx2::config::Config::global_config(),
+        sharing,
     )
     .context("cannot start the iceoryx2 node for `wifiloc watch`")?;
-    let sub = PoseSubscriber::new(&node, &args.service)
+    let sub = PoseSubscriber::with_sharing(&node, &args.service, sharing)
         .with_context(|| format!("cannot subscribe to pose service {:?}", args.service))?;
     if sub.publisher_count() == 0 {
         eprintln!(

@@ -274,9 +274,12 @@ daemon_powers() {
   echo "${out# }"
 }
 
-# Writes the osmAG map template (MACs are filled in inside the guest from sysfs).
+# Writes the osmAG map template (MACs are filled in inside the guest from sysfs). $2 = none
+# (default: no frequency tags), tags (each AP node gets osmAG:WIFI:Frequency:<MHz> of its
+# channel, as `map-aps` writes them) or stale (tags, but the last AP's is the previous AP's
+# channel, as if it had moved channel after the survey).
 write_daemon_map() {
-  local f=$1 ap ifc mode ch x y band i=0 ll
+  local f=$1 freqs=${2:-none} ap ifc mode ch x y band i=0 ll fmhz prev=
   {
     echo "<?xml version='1.0' encoding='UTF-8'?>"
     echo "<osm version='0.6' generator='wifiloc tests/hwsim'>"
@@ -303,6 +306,10 @@ write_daemon_map() {
       echo "    <tag k='wifiloc:model:n' v='$DAEMON_N' />"
       echo "    <tag k='wifiloc:model:wall_db' v='11' />"
       echo "    <tag k='wifiloc:model:floor_db' v='25' />"
+      fmhz=$(chan_freq "$ch")
+      if [ "$freqs" = stale ] && [ "$ifc" = "${DAEMON_APS[-1]%%:*}" ]; then fmhz=$prev; fi
+      [ "$freqs" = none ] || echo "    <tag k='osmAG:WIFI:Frequency:$fmhz' v='$fmhz' />"
+      prev=$(chan_freq "$ch")
       echo "  </node>"
     done
     echo "  <way id='-1000' visible='true'>"
@@ -461,4 +468,152 @@ assert_daemon() {
   else
     check_fail "daemon: exited 0 on SIGTERM" "$(block_why daemon 15)"
   fi
+}
+
+# ---- channels scenario: channels = "map" vs every channel, on the daemon scenario's APs ----
+# Phase "all": the daemon scans every channel (the default) for a while: full-scan duration and
+# scans per window. Phase "map": the daemon starts with channels = "map" on the untagged map
+# (no channel known: it must scan everything and say why), is reloaded onto the tagged map
+# (only the four APs' channels: duration, scans per window, accuracy at the default 4 s window),
+# then onto a stale map (the last AP "moved": its tagged channel is wrong) where the periodic
+# full scan must find it and add its real channel.
+CHANNELS_FULL_EVERY=${WIFILOC_HWSIM_FULL_SCAN_EVERY:-40}
+
+plan_channels() {
+  local saved=("${SCAN_APS[@]}") ap ifc mode ch x y d="--source nl80211 --interface $DAEMON_IF --socket $DAEMON_SOCKET --window $DAEMON_WINDOW_S"
+  SCAN_APS=()
+  for ap in "${DAEMON_APS[@]}"; do
+    IFS=: read -r ifc mode ch x y <<<"$ap"
+    SCAN_APS+=("$ifc:$mode:$ch:hwsim-$ifc")
+  done
+  write_daemon_map "$RUN/files/channels-none.osm" none
+  write_daemon_map "$RUN/files/channels-tags.osm" tags
+  write_daemon_map "$RUN/files/channels-stale.osm" stale
+  plan_common "$DAEMON_RADIOS"
+  # shellcheck disable=SC2086
+  plan_powers "$(daemon_powers "$DAEMON_POS_A")"
+  echo "radio $DAEMON_IF"
+  echo "up $DAEMON_IF"
+  echo "template channels-none.osm /tmp/map.osm"
+  echo "template channels-tags.osm /tmp/map-tags.osm"
+  echo "template channels-stale.osm /tmp/map-stale.osm"
+  echo "bg daemon-all wifiloc daemon $d --map /tmp/map.osm --channels all"
+  echo "waitfile 60 $DAEMON_SOCKET daemon-all"
+  # Long enough for three full scans.
+  echo "run fixes-all 120 hwsim-fixes 12 2 wifiloc watch --json"
+  echo "run status-all 30 wifiloc status --socket $DAEMON_SOCKET --json"
+  echo "stop daemon-all 5"
+  echo "bg daemon-map wifiloc daemon $d --map /tmp/map.osm --channels map --full-scan-every $CHANNELS_FULL_EVERY"
+  echo "waitfile 60 $DAEMON_SOCKET daemon-map"
+  echo "run status-untagged 30 wifiloc status --socket $DAEMON_SOCKET --json"
+  echo "run swap-tags 10 cp /tmp/map-tags.osm /tmp/map.osm"
+  echo "run reload-tags 60 wifiloc status reload --socket $DAEMON_SOCKET"
+  # Fixes whose whole window lies after the reload (a full scan may still be finishing).
+  echo "run fixes-map 120 hwsim-fixes $((${DAEMON_WINDOW_S%.*} + 6)) 10 wifiloc watch --json"
+  echo "run status-map 30 wifiloc status --socket $DAEMON_SOCKET --json"
+  echo "run status-text 30 wifiloc status --socket $DAEMON_SOCKET"
+  echo "run swap-stale 10 cp /tmp/map-stale.osm /tmp/map.osm"
+  echo "run reload-stale 60 wifiloc status reload --socket $DAEMON_SOCKET"
+  # CHANNELS_FULL_EVERY limited scans (< 0.5 s each) and then one full scan (~5 s).
+  echo "run fixes-stale 120 hwsim-fixes $((CHANNELS_FULL_EVERY / 2 + 12)) 1 wifiloc watch --json"
+  echo "run status-stale 30 wifiloc status --socket $DAEMON_SOCKET --json"
+  echo "run aps-stale 30 wifiloc status aps --socket $DAEMON_SOCKET --json"
+  echo "stop daemon-map 5"
+  SCAN_APS=("${saved[@]}")
+}
+
+# Prints a field of a status block's channels object (jq path below .channels), or "missing".
+chan_field() { block "$1" out | jq -r ".channels$2 | if . == null then \"missing\" elif type == \"array\" then map(tostring) | join(\",\") else tostring end" 2>/dev/null || echo missing; }
+# Mean window_scans of the fixes in a hwsim-fixes block.
+mean_window_scans() { block "$1" out | cut -f2 | jq -s 'map(.window_scans) | if length > 0 then add / length else 0 end | . * 10 | round / 10' 2>/dev/null || echo 0; }
+
+assert_channels() {
+  local want_all want_stale full_s lim_s ws_all ws_map v
+  want_all=$(for ap in "${DAEMON_APS[@]}"; do IFS=: read -r _ _ ch _ _ <<<"$ap"; chan_freq "$ch"; done | sort -n | paste -sd, -)
+  IFS=: read -r _ _ last_ch _ _ <<<"${DAEMON_APS[-1]}"
+  want_stale=$(for ap in "${DAEMON_APS[@]::${#DAEMON_APS[@]}-1}"; do IFS=: read -r _ _ ch _ _ <<<"$ap"; chan_freq "$ch"; done | sort -n | paste -sd, -)
+  # Phase "all".
+  if [ "$(chan_field status-all .mode)" = all ] && [ "$(chan_field status-all .all_channels)" = true ] &&
+    [ "$(chan_field status-all .full_scans)" -gt 0 ] 2>/dev/null; then
+    full_s=$(chan_field status-all .mean_full_scan_s)
+    check_pass "channels: 'all': status shows every channel scanned, $(chan_field status-all .full_scans) full scans, mean $(printf '%.2f' "$full_s") s"
+  else
+    check_fail "channels: 'all': status shows mode all with completed full scans" "$(block status-all out | jq -c .channels 2>&1)"
+  fi
+  ws_all=$(mean_window_scans fixes-all)
+  # Phase "map" on a map without channels: every channel, and the reason names the APs.
+  v=$(chan_field status-untagged .reason)
+  if [ "$(chan_field status-untagged .all_channels)" = true ] && grep -q "4 of 4 map APs have no known channel" <<<"$v" &&
+    grep -q "hwsim-wlan0" <<<"$v"; then
+    check_pass "channels: 'map' on an untagged map scans every channel and says why: ${v:0:140}..."
+  else
+    check_fail "channels: 'map' on an untagged map falls back to every channel with a reason" "$(block status-untagged out | jq -c .channels 2>&1)"
+  fi
+  if block daemon-map err | grep -q "no known channel"; then
+    check_pass "channels: the fallback is logged: $(block daemon-map err | grep -m1 'no known channel' | cut -c1-160)"
+  else
+    check_fail "channels: the daemon logs why it scans every channel" "$(block daemon-map err | head -10)"
+  fi
+  # Reload onto the tagged map.
+  if [ "$(block reload-tags rc)" = 0 ] && [ "$(chan_field status-map .scanning_mhz)" = "$want_all" ] &&
+    [ "$(chan_field status-map .all_channels)" = false ]; then
+    check_pass "channels: after reload the daemon scans only the map's channels $want_all MHz"
+  else
+    check_fail "channels: after reload the daemon scans only $want_all MHz" "reload rc=$(block reload-tags rc); $(block status-map out | jq -c .channels 2>&1)"
+  fi
+  if block daemon-map err | grep -q "scan channels map: ${want_all} MHz"; then
+    check_pass "channels: the log names the new list: $(block daemon-map err | grep -m1 'scan channels map:' | sed 's/.*scan channels/scan channels/' | cut -c1-160)"
+  else
+    check_fail "channels: the log names the channel list after reload" "$(block daemon-map err | grep -i channel | head -5)"
+  fi
+  if block status-text out | grep -q "channels   map: $want_all MHz"; then
+    check_pass "channels: 'wifiloc status' shows: $(block status-text out | grep -E '^  (channels|scan time)' | paste -sd'|' - | cut -c1-220)"
+  else
+    check_fail "channels: 'wifiloc status' text shows the channel list" "$(block status-text out)"
+  fi
+  lim_s=$(chan_field status-map .mean_limited_scan_s)
+  ws_map=$(mean_window_scans fixes-map)
+  if [ -n "${full_s:-}" ] && awk -v l="$lim_s" -v f="$full_s" 'BEGIN { exit !(l + 0 > 0 && l * 3 < f) }'; then
+    check_pass "channels: a scan of the map's 4 channels takes $(printf '%.2f' "$lim_s") s vs $(printf '%.2f' "$full_s") s for every channel ($(awk -v l="$lim_s" -v f="$full_s" 'BEGIN { printf "%.1f", f / l }')x faster)"
+  else
+    check_fail "channels: a limited scan is at least 3x faster than a full one" "limited ${lim_s:-?} s, full ${full_s:-?} s"
+  fi
+  if awk -v a="$ws_all" -v m="$ws_map" 'BEGIN { exit !(m >= 3 * a && m >= 3) }'; then
+    check_pass "channels: scans per ${DAEMON_WINDOW_S} s window: $ws_map with the map's channels vs $ws_all with every channel"
+  else
+    check_fail "channels: at least 3x the scans per window with the map's channels" "map $ws_map, all $ws_all"
+  fi
+  expect_fix_near fixes-map "$DAEMON_POS_A" "A (channels = map, ${DAEMON_WINDOW_S} s window)" || true
+  # Stale map: the last AP's tagged channel is wrong; the periodic full scan must find it.
+  local learned scanning fulls_before fulls_after
+  learned=$(chan_field status-stale .learned_mhz)
+  scanning=$(chan_field status-stale .scanning_mhz)
+  fulls_before=$(chan_field status-map .full_scans)
+  fulls_after=$(chan_field status-stale .full_scans)
+  if [ "$(block reload-stale rc)" = 0 ] && [ "$learned" = "$(chan_freq "$last_ch")" ] &&
+    [ "$scanning" = "$want_all" ] && [ "$fulls_after" -gt "$fulls_before" ] 2>/dev/null; then
+    check_pass "channels: stale map ($want_stale): a periodic full scan (every $CHANNELS_FULL_EVERY) found the moved AP and added $learned MHz; now scanning $scanning"
+  else
+    check_fail "channels: the periodic full scan learns the moved AP's channel $(chan_freq "$last_ch")" "learned '$learned', scanning '$scanning', full scans $fulls_before -> $fulls_after; $(block status-stale out | jq -c .channels 2>&1)"
+  fi
+  if block daemon-map err | grep -q "on a channel the map does not list"; then
+    check_pass "channels: the learned channel is logged: $(block daemon-map err | grep -m1 'does not list' | sed 's/.*INFO *//' | cut -c1-170)"
+  else
+    check_fail "channels: the daemon logs the learned channel" "$(block daemon-map err | tail -5)"
+  fi
+  local n
+  n=$(block aps-stale out | jq 'length' 2>/dev/null || echo 0)
+  if [ "$n" = "${#DAEMON_APS[@]}" ]; then
+    check_pass "channels: after learning, the window holds all $n APs again"
+  else
+    check_fail "channels: after learning, the window holds all ${#DAEMON_APS[@]} APs" "$(block aps-stale out | head -c 600)"
+  fi
+  for b in daemon-all daemon-map; do
+    if has_block "$b" && [ "$(block "$b" rc)" = 0 ]; then
+      check_pass "channels: $b exited 0 on SIGTERM"
+    else
+      check_fail "channels: $b exited 0 on SIGTERM" "$(block_why "$b" 15)"
+    fi
+  done
+  echo "  hwsim channels: full scan $(printf '%.2f' "${full_s:-0}") s, map-channel scan $(printf '%.2f' "${lim_s:-0}") s; scans per window $ws_all -> $ws_map"
 }
