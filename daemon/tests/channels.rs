@@ -6,35 +6,19 @@
 
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::{Command, Output};
 
+mod common;
+
+use common::{ok, wifiloc};
 use osmag::{Map, MapOptions};
 use wifiloc::channels::{ChannelEvidence, HeardFrequencies, MapChannels, MapPlan};
-
-fn wifiloc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wifiloc"))
-        .args(args)
-        .env_remove("WIFILOC_LOG")
-        .output()
-        .expect("run wifiloc")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let out = wifiloc(args);
-    assert!(
-        out.status.success(),
-        "wifiloc {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 #[test]
 fn map_aps_tags_every_ap_with_its_channels() {
     let dir = tempfile::tempdir().unwrap();
     let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
     let (survey, truth, compact) = (p("survey.osm"), p("truth.osm"), p("compact.osm"));
-    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo_building.osm");
+    let demo = common::demo_map();
     ok(&[
         "simulate",
         "--map",

@@ -4,31 +4,20 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
-use std::process::Command;
+mod common;
 
-use serde_json::Value;
+use common::{demo_map, ok_json};
 
 #[test]
 fn simulated_evaluation_runs_every_method_on_the_same_scans() {
-    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo_building.osm");
-    let out = Command::new(env!("CARGO_BIN_EXE_wifiloc"))
-        .args([
-            "eval",
-            "--aps",
-            demo.to_str().unwrap(),
-            "--simulate",
-            "--json",
-        ])
-        .env_remove("WIFILOC_LOG")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let demo = demo_map();
+    let v = ok_json(&[
+        "eval",
+        "--aps",
+        demo.to_str().unwrap(),
+        "--simulate",
+        "--json",
+    ]);
     let num = |m: &str, k: &str| {
         v[m][k]
             .as_f64()

@@ -6,41 +6,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
+use std::path::Path;
+
+use common::{demo_map, ok_json, wifiloc};
 use serde_json::Value;
 
-fn demo_map() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo_building.osm")
-}
-
-fn wifiloc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wifiloc"))
-        .args(args)
-        .env_remove("WIFILOC_LOG")
-        .output()
-        .expect("run wifiloc")
-}
-
-fn ok_json(args: &[&str]) -> Value {
-    let out = wifiloc(args);
-    assert!(
-        out.status.success(),
-        "wifiloc {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "wifiloc {args:?}: stdout is not one JSON object ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
-}
-
 fn f(v: &Value, k: &str) -> f64 {
-    v[k].as_f64()
-        .unwrap_or_else(|| panic!("missing number {k:?} in {v}"))
+    common::num(v, k)
 }
 
 struct Files {

@@ -3,40 +3,17 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
+use common::{demo_map, num, ok_json, wifiloc};
 use serde_json::Value;
-
-fn wifiloc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wifiloc"))
-        .args(args)
-        .env_remove("WIFILOC_LOG")
-        .output()
-        .expect("run wifiloc")
-}
-
-fn ok_json(args: &[&str]) -> Value {
-    let out = wifiloc(args);
-    assert!(
-        out.status.success(),
-        "wifiloc {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
-fn num(v: &Value, k: &str) -> f64 {
-    v[k].as_f64()
-        .unwrap_or_else(|| panic!("missing {k:?} in {v}"))
-}
 
 #[test]
 fn a_reference_run_is_tabled_and_compared_point_by_point() {
     let dir = tempfile::tempdir().unwrap();
     let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
     let (survey, fixes, shifted, broken) = (p("s.osm"), p("a.jsonl"), p("ref.json"), p("bad.json"));
-    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo_building.osm");
+    let demo = demo_map();
     let out = wifiloc(&[
         "simulate",
         "--map",
