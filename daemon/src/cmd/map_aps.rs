@@ -1,4 +1,13 @@
 //! `wifiloc map-aps`: place every AP heard in a survey and write them into the map.
+//!
+//! Each placed AP node carries `wifiloc:*` tags on how it was placed (`wifiloc:method`,
+//! `wifiloc:poses`, `wifiloc:residual_db`, `wifiloc:cov_m2`, `wifiloc:sigma_m`, ...) and, when
+//! the survey cannot tell its level from others, `wifiloc:level_alternatives`: the other
+//! levels it fits exactly as well on, `;`-separated ascending (e.g. `1` on an AP put on
+//! level 3 but heard only from level 2, which fits level 1 as well). Its `level` is then the
+//! documented tie-break's choice (see `locate::apmap`), not evidence; the summary counts these
+//! APs (text, and `level_ambiguous` in `--json`, where each placed AP has its
+//! `level_alternatives`).
 
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
@@ -9,8 +18,8 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use locate::apeval::{ErrorStats, ap_errors};
 use locate::apmap::{
-    ApEstimate, ApGroup, MapApsOptions, Mapping, Method, Observation, Skipped, estimate_observed,
-    group_bssids, observations_all,
+    ApEstimate, ApGroup, MapApsOptions, Mapping, Method, Observation, Skipped,
+    estimate_observed_in, group_bssids, observations_all,
 };
 use locate::calibrate::{Calibration, CalibrationOptions, calibrate};
 use locate::geometry::MapGeometry;
@@ -219,6 +228,8 @@ struct PlacedJson {
     lat: f64,
     lon: f64,
     level: i32,
+    /// Other levels it fits exactly as well on (the `wifiloc:level_alternatives` tag).
+    level_alternatives: Vec<i32>,
     sigma_m: Option<f64>,
     poses: usize,
     residual_db: f64,
@@ -242,6 +253,8 @@ struct Summary<'a> {
     placed: Vec<PlacedJson>,
     skipped: Vec<SkippedJson>,
     skipped_by_reason: BTreeMap<String, usize>,
+    /// Placed APs whose level is a tie-break (they carry `wifiloc:level_alternatives`).
+    level_ambiguous: usize,
     seconds: f64,
     truth_error_m: Option<ErrorStats>,
 }
@@ -298,16 +311,16 @@ fn run_mapping(
             .map(|part| {
                 let pb = pb.clone();
                 let geom = &geom;
+                let poses = &s.survey.poses[..];
                 sc.spawn(move || {
                     part.iter()
                         .map(|(g, obs)| {
-                            let r =
-                                estimate_observed(g, obs, model, geom, opts).map_err(|reason| {
-                                    Skipped {
-                                        group: (*g).clone(),
-                                        reason,
-                                    }
-                                });
+                            let r = estimate_observed_in(g, obs, poses, model, geom, opts).map_err(
+                                |reason| Skipped {
+                                    group: (*g).clone(),
+                                    reason,
+                                },
+                            );
                             if let Some(pb) = &pb {
                                 pb.inc(1);
                             }
@@ -335,6 +348,10 @@ fn run_mapping(
     m
 }
 
+/// Tag naming the other levels a placed AP fits equally well on (see the module docs), so a
+/// reader of the map knows its level was a tie-break.
+pub const LEVEL_ALTERNATIVES_TAG: &str = "wifiloc:level_alternatives";
+
 fn ap_tags(e: &ApEstimate, model: &SignalModel) -> Vec<(String, String)> {
     use locate::model::tags;
     let p = model.for_band(e.group.bssids.first().and_then(|b| b.1));
@@ -355,6 +372,10 @@ fn ap_tags(e: &ApEstimate, model: &SignalModel) -> Vec<(String, String)> {
             "wifiloc:cov_m2".to_string(),
             format!("{xx:.4} {xy:.4} {yy:.4}"),
         ));
+    }
+    if !e.level_alternatives.is_empty() {
+        let l: Vec<String> = e.level_alternatives.iter().map(i32::to_string).collect();
+        t.push((LEVEL_ALTERNATIVES_TAG.to_string(), l.join(";")));
     }
     if let Some(s) = e.sigma_m() {
         t.push(("wifiloc:sigma_m".to_string(), format!("{s:.2}")));
@@ -516,6 +537,11 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
     for sk in &mapping.skipped {
         *by_reason.entry(reason_kind(sk)).or_default() += 1;
     }
+    let level_ambiguous = mapping
+        .placed
+        .iter()
+        .filter(|e| !e.level_alternatives.is_empty())
+        .count();
     let secs = t0.elapsed().as_secs_f64();
     if a.json {
         let summary = Summary {
@@ -537,6 +563,7 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
                     lat: n.lat,
                     lon: n.lon,
                     level: e.level,
+                    level_alternatives: e.level_alternatives.clone(),
                     sigma_m: e.sigma_m(),
                     poses: e.poses,
                     residual_db: e.residual_db,
@@ -551,6 +578,7 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
                 })
                 .collect(),
             skipped_by_reason: by_reason,
+            level_ambiguous,
             seconds: secs,
             truth_error_m: truth_error,
         };
@@ -594,6 +622,13 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
         for (r, n) in &by_reason {
             println!("  skipped ({r}): {n}");
         }
+        if level_ambiguous > 0 {
+            println!(
+                "levels: {level_ambiguous} placed APs fit another level equally well (the survey \
+                 cannot tell them apart; level chosen by tie-break, others tagged \
+                 {LEVEL_ALTERNATIVES_TAG})"
+            );
+        }
         println!(
             "channels: {} placed APs tagged with the channels they were heard on ({} without a \
              frequency){}; a daemon with channels = \"map\" scans {}",
@@ -622,4 +657,51 @@ pub fn run(a: MapApsArgs) -> anyhow::Result<ExitCode> {
         println!("wrote {} in {:.2} s", a.out.display(), secs);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    fn placed(level_alternatives: Vec<i32>) -> ApEstimate {
+        let m: MacAddr = "02:00:00:00:00:01".parse().unwrap();
+        ApEstimate {
+            group: ApGroup {
+                bssids: vec![(m, None)],
+                radios: vec![m],
+            },
+            xy: [1.0, 2.0],
+            z: 3.2,
+            level: 1,
+            level_alternatives,
+            cov: Some([1.0, 0.0, 1.0]),
+            offsets_db: Vec::new(),
+            observations: 10,
+            poses: 10,
+            residual_db: 4.0,
+            method: Method::Robust,
+        }
+    }
+
+    fn alternatives_tag(e: &ApEstimate) -> Vec<String> {
+        ap_tags(e, &SignalModel::paper())
+            .into_iter()
+            .filter(|(k, _)| k == LEVEL_ALTERNATIVES_TAG)
+            .map(|(_, v)| v)
+            .collect()
+    }
+
+    #[test]
+    fn tied_levels_are_written_as_one_tag_and_an_unambiguous_level_gets_none() {
+        assert_eq!(
+            alternatives_tag(&placed(vec![0, 2])),
+            vec!["0;2".to_string()]
+        );
+        assert_eq!(alternatives_tag(&placed(vec![3])), vec!["3".to_string()]);
+        assert!(alternatives_tag(&placed(Vec::new())).is_empty());
+        // The other wifiloc:* tags are still there.
+        let t = ap_tags(&placed(vec![3]), &SignalModel::paper());
+        assert!(t.iter().any(|(k, _)| k == "wifiloc:cov_m2"));
+    }
 }
