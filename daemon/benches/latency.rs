@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::SignalHandlingMode;
 use scanner::ScanSource;
-use shm_protocol::{PoseSubscriber, WaitOutcome, create_node};
+use shm_protocol::{Connect, GroupSharing, PoseSubscriber, WaitOutcome, create_node};
 
 fn main() {
     let dir = tempfile::tempdir().unwrap();
@@ -33,7 +33,6 @@ fn main() {
 
     let service = format!("wifiloc-bench/{}/latency", std::process::id());
     let node = create_node("wifiloc-latency-bench", SignalHandlingMode::Disabled).unwrap();
-    let sub = PoseSubscriber::new(&node, &service).unwrap();
     let mut daemon = Command::new(env!("CARGO_BIN_EXE_wifiloc"))
         .arg("daemon")
         .arg("--map")
@@ -46,6 +45,18 @@ fn main() {
         .stdout(Stdio::null())
         .spawn()
         .unwrap();
+    // The daemon creates the services; a subscriber only opens them, once they exist.
+    let sub = match PoseSubscriber::wait_for_daemon(
+        &node,
+        &service,
+        GroupSharing::Auto,
+        Some(Duration::from_secs(30)),
+    )
+    .unwrap()
+    {
+        Connect::Connected(sub) => sub,
+        other => panic!("the daemon did not create {service:?}: {other:?}"),
+    };
     let mut lat_us = Vec::new();
     let mut peak_rss_kb = 0u64;
     while lat_us.len() < n - 10 {

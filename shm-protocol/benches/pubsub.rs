@@ -71,7 +71,15 @@ fn publish_to_blocked_subscriber(bencher: divan::Bencher) {
     let sub_name = name.clone();
     let subscriber = std::thread::spawn(move || {
         let node = create_node("wifiloc-bench-sub", SignalHandlingMode::Disabled).unwrap();
-        let sub = PoseSubscriber::new(&node, &sub_name).unwrap();
+        let connect = PoseSubscriber::wait_for_daemon(
+            &node,
+            &sub_name,
+            shm_protocol::GroupSharing::Auto,
+            Some(Duration::from_secs(10)),
+        );
+        let Ok(shm_protocol::Connect::Connected(sub)) = connect else {
+            panic!("no publisher: {connect:?}");
+        };
         ready_tx.send(()).unwrap();
         loop {
             match sub.wait(Some(Duration::from_secs(5))).unwrap() {

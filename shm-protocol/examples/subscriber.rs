@@ -8,7 +8,9 @@
 use std::process::ExitCode;
 
 use shm_protocol::iceoryx2::prelude::{LogLevel, SignalHandlingMode, set_log_level_from_env_or};
-use shm_protocol::{FixStatus, POSE_SERVICE_NAME, PoseSubscriber, WaitOutcome, create_node};
+use shm_protocol::{
+    Connect, FixStatus, GroupSharing, POSE_SERVICE_NAME, PoseSubscriber, WaitOutcome, create_node,
+};
 
 fn main() -> ExitCode {
     match run() {
@@ -41,7 +43,11 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         "wifiloc-example-subscriber",
         SignalHandlingMode::HandleTerminationRequests,
     )?;
-    let sub = PoseSubscriber::new(&node, &service)?;
+    // only the daemon creates the service: wait for it (Ctrl-C ends the wait)
+    let sub = match PoseSubscriber::wait_for_daemon(&node, &service, GroupSharing::Auto, None)? {
+        Connect::Connected(sub) => *sub,
+        Connect::Timeout | Connect::Interrupted => return Ok(()),
+    };
     eprintln!("subscribed to {service:?}, waiting for fixes (Ctrl-C to stop)");
 
     let mut received = 0u64;

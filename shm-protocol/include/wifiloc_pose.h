@@ -16,7 +16,10 @@
  *       WIFILOC_POSE_FIX_TYPE_NAME, strlen(WIFILOC_POSE_FIX_TYPE_NAME),
  *       sizeof(wifiloc_pose_fix_t), alignof(wifiloc_pose_fix_t));
  *   // leave the user header unset: the Rust side uses no user header (`()`)
- *   // if you may create the service before the daemon starts, use the same QoS as Rust:
+ *   // the same QoS as Rust (open only: the daemon alone creates the services, so their
+ *   // files are its own, shared with its group; while the open fails with DOES_NOT_EXIST,
+ *   // or with INSUFFICIENT_PERMISSIONS for up to ~2 s right after the daemon created them,
+ *   // retry every ~150 ms):
  *   iox2_service_builder_pub_sub_set_history_size(&builder, WIFILOC_HISTORY_SIZE);
  *   iox2_service_builder_pub_sub_set_subscriber_max_buffer_size(&builder, WIFILOC_SUBSCRIBER_MAX_BUFFER_SIZE);
  *   iox2_service_builder_pub_sub_set_subscriber_max_borrowed_samples(&builder, WIFILOC_SUBSCRIBER_MAX_BORROWED_SAMPLES);
@@ -24,11 +27,11 @@
  *   iox2_service_builder_pub_sub_set_max_publishers(&builder, WIFILOC_MAX_PUBLISHERS);
  *   iox2_service_builder_pub_sub_set_max_subscribers(&builder, WIFILOC_MAX_SUBSCRIBERS);
  *   iox2_service_builder_pub_sub_set_max_nodes(&builder, WIFILOC_MAX_NODES);
- *   iox2_service_builder_pub_sub_open_or_create(builder, NULL, &service);
+ *   iox2_service_builder_pub_sub_open(builder, NULL, &service);
  *
  * then block on a listener of the event service WIFILOC_POSE_EVENT_SERVICE_NAME (pose service
  * name + WIFILOC_EVENT_SERVICE_SUFFIX; event id WIFILOC_EVENT_NEW_FIX after every fix) and
- * drain the subscriber with iox2_subscriber_receive(). The event service QoS (if you create it):
+ * drain the subscriber with iox2_subscriber_receive(). The event service QoS (open it too):
  * max notifiers WIFILOC_MAX_NOTIFIERS, max listeners WIFILOC_MAX_LISTENERS, max nodes
  * WIFILOC_MAX_NODES, event id max WIFILOC_EVENT_ID_MAX, notifier created/dropped/dead events
  * WIFILOC_EVENT_PUBLISHER_STARTED/STOPPED/DEAD.

@@ -7,10 +7,18 @@
 //! * event `N/event` ([`event_service_name`]) on which the publisher signals
 //!   [`EVENT_NEW_FIX`] after every send, so subscribers block instead of polling.
 //!
-//! Either side may create the services first (`open_or_create` with identical QoS), so start
-//! order does not matter.
+//! Only the daemon creates the services ([`PosePublisher`], `open_or_create`); subscribers
+//! open them and, before the daemon is up, wait ([`PoseSubscriber::wait_for_daemon`]). So
+//! service files are always the daemon's, handed to the group once, never half-shared by a
+//! subscriber of another user. Both sides repair connections that failed while a peer's fresh
+//! files were not yet shared (see `heal`).
 
+use std::cell::{Cell, RefCell};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+
+use iceoryx2::port::{DegradationAction, DegradationCause, DegradationInfo};
 
 use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::port::ReceiveError;
@@ -33,6 +41,30 @@ use iceoryx2::waitset::{
 use crate::access::{GroupShare, GroupSharing};
 use crate::pose::PoseFix;
 
+/// Longest a subscriber sleeps without re-checking for samples (see `PoseSubscriber::wait`).
+const RECHECK_INTERVAL: Duration = Duration::from_millis(250);
+/// How often a subscriber looks again for the daemon's services.
+pub const OPEN_RETRY: Duration = Duration::from_millis(150);
+/// How long "permission denied" on opening the daemon's services counts as the daemon still
+/// handing its fresh files to the group (it does so microseconds after creating them, much
+/// later under CPU load) before it is reported.
+pub const PERMISSION_GRACE: Duration = Duration::from_secs(2);
+/// Wait after a failed connection before repairing it, so the peer has shared its files.
+const HEAL_DELAY: Duration = Duration::from_millis(200);
+/// A subscriber re-registers at most this often.
+const RESUBSCRIBE_MIN_INTERVAL: Duration = Duration::from_millis(500);
+/// A publisher re-registers at most this often; the interval doubles while failures go on
+/// (up to [`HEAL_BACKOFF_MAX`]), so a peer that keeps failing cannot make it churn.
+const REPUBLISH_MIN_INTERVAL: Duration = Duration::from_secs(1);
+/// Longest interval between two repairs of the same kind.
+const HEAL_BACKOFF_MAX: Duration = Duration::from_secs(30);
+/// A publisher is there but no fix arrived for this long: the data path is assumed broken
+/// and the subscriber re-registers (the daemon publishes about once a second; a needless
+/// re-registration costs only the repeat of the last fix, which is dropped).
+/// Doubles after each such re-registration that brought nothing (up to [`HEAL_BACKOFF_MAX`]).
+const STALL_TIMEOUT: Duration = Duration::from_secs(3);
+/// Files are also re-shared this often, in case a connection appeared between two checks.
+const SHARE_REFRESH: Duration = Duration::from_secs(1);
 /// Default pose service; the daemon's `--service` and `wifiloc watch --service` override it.
 pub const POSE_SERVICE_NAME: &str = "wifiloc/pose";
 
@@ -266,6 +298,14 @@ pub enum ShmError {
         /// Its mode bits.
         mode: u32,
     },
+    /// The daemon has not created the pose service (yet).
+    #[error(
+        "no daemon has created pose service {name:?} (is wifiloc running, with this --service?)"
+    )]
+    NotPublished {
+        /// Service name.
+        name: String,
+    },
     /// Handing one of our iceoryx2 files to the group failed.
     #[error("cannot share iceoryx2 file {path:?} with the group: {detail}")]
     Share {
@@ -386,8 +426,9 @@ fn share_files(share: &Option<GroupShare>, ids: &[String]) -> Result<(), ShmErro
     Ok(())
 }
 
-/// Opens (or creates) the pose publish-subscribe service with the one agreed QoS; use this on
-/// both sides, never a hand-rolled builder, or opening fails on a QoS mismatch.
+/// Opens (or creates) the pose publish-subscribe service with the one agreed QoS: the
+/// daemon's side (subscribers only open, see [`PoseSubscriber::wait_for_daemon`]); never a
+/// hand-rolled builder, or opening fails on a QoS mismatch.
 pub fn open_pose_service(
     node: &Node<ipc::Service>,
     pose_service: &str,
@@ -427,17 +468,101 @@ pub fn open_pose_event_service(
         .map_err(|source| ShmError::EventService { name, source })
 }
 
+/// How one open-only attempt of both services went.
+enum OpenAttempt {
+    /// Both services are there and readable.
+    Open(PoseService, PoseEventService),
+    /// The daemon has not created (or is just creating / removing) one of them.
+    Missing,
+    /// A file of the services is not readable (yet): the creator may still be handing it to
+    /// the group; the error to report if that lasts.
+    Denied(ShmError),
+}
+
+/// Opens both services without creating them: only the daemon creates, so a subscriber never
+/// owns (and never half-shares) the service files another user has to read.
+fn try_open_existing(
+    node: &Node<ipc::Service>,
+    pose_service: &str,
+) -> Result<OpenAttempt, ShmError> {
+    use iceoryx2::service::builder::event::EventOpenError as EOE;
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as POE;
+    let pose = node
+        .service_builder(&service_name(pose_service)?)
+        .publish_subscribe::<PoseFix>()
+        .history_size(HISTORY_SIZE)
+        .subscriber_max_buffer_size(SUBSCRIBER_MAX_BUFFER_SIZE)
+        .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(true)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open();
+    let pose = match pose {
+        Ok(p) => p,
+        Err(POE::DoesNotExist | POE::HangsInCreation | POE::IsMarkedForDestruction) => {
+            return Ok(OpenAttempt::Missing);
+        }
+        Err(e) => {
+            let err = ShmError::PoseService {
+                name: pose_service.to_owned(),
+                source: PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(e),
+            };
+            return match e {
+                POE::InsufficientPermissions => Ok(OpenAttempt::Denied(err)),
+                _ => Err(err),
+            };
+        }
+    };
+    let name = event_service_name(pose_service);
+    let event = node
+        .service_builder(&service_name(&name)?)
+        .event()
+        .max_notifiers(MAX_NOTIFIERS)
+        .max_listeners(MAX_LISTENERS)
+        .max_nodes(MAX_NODES)
+        .event_id_max_value(EVENT_ID_MAX)
+        .notifier_created_event(EventId::new(EVENT_PUBLISHER_STARTED))
+        .notifier_dropped_event(EventId::new(EVENT_PUBLISHER_STOPPED))
+        .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DEAD))
+        .open();
+    match event {
+        Ok(ev) => Ok(OpenAttempt::Open(pose, ev)),
+        Err(EOE::DoesNotExist | EOE::HangsInCreation) => Ok(OpenAttempt::Missing),
+        Err(e) => {
+            let err = ShmError::EventService {
+                name,
+                source: EventOpenOrCreateError::EventOpenError(e),
+            };
+            match e {
+                EOE::InsufficientPermissions => Ok(OpenAttempt::Denied(err)),
+                _ => Err(err),
+            }
+        }
+    }
+}
+
 /// The daemon's end: publishes fixes and wakes subscribers; the one place that knows that a
 /// send must be followed by a notify.
 pub struct PosePublisher {
     name: String,
     service: PoseService,
     _event: PoseEventService,
-    publisher: Publisher<ipc::Service, PoseFix, ()>,
+    // `None` only between dropping a degraded port and creating its replacement
+    publisher: Option<Publisher<ipc::Service, PoseFix, ()>>,
     notifier: Notifier<ipc::Service>,
     known_subscribers: usize,
     share: Option<GroupShare>,
     ids: Vec<String>,
+    /// Set by iceoryx2 when a connection to a subscriber could not be established.
+    degraded: Arc<AtomicBool>,
+    degraded_since: Option<Instant>,
+    last_recreate: Instant,
+    republish_interval: Duration,
+    /// Where in `ids` the publisher port's id is (replaced when the port is).
+    publisher_id_index: usize,
+    last_share: Instant,
+    last_fix: Option<PoseFix>,
 }
 
 impl std::fmt::Debug for PosePublisher {
@@ -447,6 +572,32 @@ impl std::fmt::Debug for PosePublisher {
             .field("known_subscribers", &self.known_subscribers)
             .finish_non_exhaustive()
     }
+}
+
+/// A degradation handler that records the failure in `flag` (we heal it ourselves).
+fn flag_degradation(
+    flag: &Arc<AtomicBool>,
+) -> impl Fn(DegradationCause, &DegradationInfo) -> DegradationAction + Send + 'static {
+    let flag = Arc::clone(flag);
+    move |_cause, _info| {
+        flag.store(true, Ordering::Relaxed);
+        DegradationAction::Ignore
+    }
+}
+
+fn create_publisher(
+    service: &PoseService,
+    name: &str,
+    degraded: &Arc<AtomicBool>,
+) -> Result<Publisher<ipc::Service, PoseFix, ()>, ShmError> {
+    service
+        .publisher_builder()
+        .set_degradation_handler(flag_degradation(degraded))
+        .create()
+        .map_err(|source| ShmError::Publisher {
+            name: name.to_owned(),
+            source,
+        })
 }
 
 impl PosePublisher {
@@ -470,14 +621,9 @@ impl PosePublisher {
         let event = open_pose_event_service(node, pose_service)?;
         let mut ids = service_ids(node, &service, &event);
         share_files(&share, &ids)?;
-        let publisher =
-            service
-                .publisher_builder()
-                .create()
-                .map_err(|source| ShmError::Publisher {
-                    name: name.clone(),
-                    source,
-                })?;
+        let degraded = Arc::new(AtomicBool::new(false));
+        let publisher = create_publisher(&service, &name, &degraded)?;
+        let publisher_id_index = ids.len();
         ids.push(publisher.id().value().to_string());
         // before the notifier: its "publisher started" event is what wakes waiting subscribers
         share_files(&share, &ids)?;
@@ -493,15 +639,23 @@ impl PosePublisher {
         share_files(&share, &ids)?;
         let known_subscribers = service.dynamic_config().number_of_subscribers();
         tracing::debug!(service = %name, group = ?share.as_ref().map(GroupShare::gid), "pose publisher ready");
+        let now = Instant::now();
         Ok(PosePublisher {
             name,
             service,
             _event: event,
-            publisher,
+            publisher: Some(publisher),
             notifier,
             known_subscribers,
             share,
             ids,
+            degraded,
+            degraded_since: None,
+            last_recreate: now,
+            republish_interval: REPUBLISH_MIN_INTERVAL,
+            publisher_id_index,
+            last_share: now,
+            last_fix: None,
         })
     }
 
@@ -519,40 +673,96 @@ impl PosePublisher {
     /// subscriber (safe overflow drops that subscriber's oldest fix). Returns the number of
     /// subscribers the fix was delivered to.
     pub fn publish(&mut self, fix: &PoseFix) -> Result<usize, ShmError> {
-        let delivered = self
-            .publisher
-            .send_copy(*fix)
-            .map_err(|source| ShmError::Send {
-                name: self.name.clone(),
-                source,
-            })?;
-        let now = self.service.dynamic_config().number_of_subscribers();
-        if now != self.known_subscribers {
-            // the send connected new subscribers: share any connection we created
-            share_files(&self.share, &self.ids)?;
-        }
-        self.known_subscribers = now;
+        self.heal()?;
+        // read before the send: a subscriber that registers during the send is shared next time
+        let before = self.service.dynamic_config().number_of_subscribers();
+        let delivered = self.send(fix)?;
+        self.last_fix = Some(*fix);
+        self.share_if_changed(before)?;
         self.notify()?;
         Ok(delivered)
     }
 
+    fn send(&self, fix: &PoseFix) -> Result<usize, ShmError> {
+        let Some(publisher) = &self.publisher else {
+            return Ok(0);
+        };
+        publisher.send_copy(*fix).map_err(|source| ShmError::Send {
+            name: self.name.clone(),
+            source,
+        })
+    }
+
+    /// After a send or connection update that saw `before` subscribers: shares the
+    /// connections we created when the subscriber set changed (or at the periodic refresh).
+    fn share_if_changed(&mut self, before: usize) -> Result<(), ShmError> {
+        if before != self.known_subscribers || self.last_share.elapsed() >= SHARE_REFRESH {
+            share_files(&self.share, &self.ids)?;
+            self.last_share = Instant::now();
+        }
+        self.known_subscribers = before;
+        Ok(())
+    }
+
+    /// A connection to a subscriber failed (typically: its files were not yet shared with the
+    /// group when we tried). iceoryx2 retries only when the subscriber list changes, so after
+    /// a short delay we replace our publisher port: every subscriber reconnects to the new one
+    /// and gets the last fix again (history; subscribers drop the repeat).
+    fn heal(&mut self) -> Result<(), ShmError> {
+        if self.degraded.swap(false, Ordering::Relaxed) {
+            self.degraded_since.get_or_insert_with(Instant::now);
+        }
+        let due = match self.degraded_since {
+            None => self.publisher.is_none(),
+            Some(t) => {
+                t.elapsed() >= HEAL_DELAY && self.last_recreate.elapsed() >= self.republish_interval
+            }
+        };
+        if !due {
+            return Ok(());
+        }
+        tracing::debug!(service = %self.name, "a subscriber connection failed; recreating the publisher port");
+        self.degraded_since = None;
+        // back off while failures follow each other; start over after a quiet minute
+        self.republish_interval = if self.last_recreate.elapsed() >= 2 * HEAL_BACKOFF_MAX {
+            REPUBLISH_MIN_INTERVAL
+        } else {
+            (self.republish_interval * 2).min(HEAL_BACKOFF_MAX)
+        };
+        self.last_recreate = Instant::now();
+        self.publisher = None; // one publisher per service: the old one must go first
+        let publisher = create_publisher(&self.service, &self.name, &self.degraded)?;
+        self.ids[self.publisher_id_index] = publisher.id().value().to_string();
+        self.publisher = Some(publisher);
+        share_files(&self.share, &self.ids)?;
+        self.last_share = Instant::now();
+        if let Some(fix) = self.last_fix {
+            self.send(&fix)?;
+            share_files(&self.share, &self.ids)?;
+        }
+        self.notify()
+    }
+
     /// Call a few times per second between fixes: hands the last fix (history) to newly
     /// connected subscribers right away and wakes them, instead of leaving them waiting for the
-    /// next window. Returns true if new subscribers were served.
+    /// next window, and repairs connections that failed. Returns true if new subscribers were
+    /// served.
     pub fn maintain(&mut self) -> Result<bool, ShmError> {
-        let now = self.service.dynamic_config().number_of_subscribers();
-        if now == self.known_subscribers {
+        self.heal()?;
+        let before = self.service.dynamic_config().number_of_subscribers();
+        if before == self.known_subscribers && self.last_share.elapsed() < SHARE_REFRESH {
             return Ok(false);
         }
-        let grew = now > self.known_subscribers;
-        self.publisher
-            .update_connections()
-            .map_err(|source| ShmError::Connections {
-                name: self.name.clone(),
-                source,
-            })?;
-        share_files(&self.share, &self.ids)?;
-        self.known_subscribers = now;
+        let grew = before > self.known_subscribers;
+        if let Some(publisher) = &self.publisher {
+            publisher
+                .update_connections()
+                .map_err(|source| ShmError::Connections {
+                    name: self.name.clone(),
+                    source,
+                })?;
+        }
+        self.share_if_changed(before)?;
         if grew {
             self.notify()?;
         }
@@ -588,6 +798,29 @@ pub enum WaitOutcome {
     PublisherGone,
 }
 
+/// What [`PoseSubscriber::wait_for_daemon`] ended with.
+#[derive(Debug)]
+pub enum Connect {
+    /// The daemon's services exist and we are subscribed (boxed: the ports are large).
+    Connected(Box<PoseSubscriber>),
+    /// The timeout passed before the daemon created its services.
+    Timeout,
+    /// SIGINT or SIGTERM arrived (only with iceoryx2 signal handling enabled on the node).
+    Interrupted,
+}
+
+/// Self-healing state of a subscriber's data path.
+struct Health {
+    /// Last time data arrived, we (re)subscribed or a publisher appeared.
+    progress: Instant,
+    last_resubscribe: Instant,
+    last_share: Instant,
+    /// Current stall timeout ([`STALL_TIMEOUT`], doubled per fruitless re-registration).
+    stall_after: Duration,
+    /// The last fix handed out, to drop the repeat a reconnection delivers (history).
+    last_fix: Option<PoseFix>,
+}
+
 /// A subscriber's end: receives fixes (history first) and blocks on the event service.
 pub struct PoseSubscriber {
     name: String,
@@ -595,11 +828,14 @@ pub struct PoseSubscriber {
     _event: PoseEventService,
     // created before `subscriber` so the publisher's wake-up after connecting reaches us
     listener: Listener<ipc::Service>,
-    subscriber: Subscriber<ipc::Service, PoseFix, ()>,
+    subscriber: RefCell<Subscriber<ipc::Service, PoseFix, ()>>,
     signals: SignalHandlingMode,
     share: Option<GroupShare>,
-    ids: Vec<String>,
-    known_publishers: std::cell::Cell<usize>,
+    ids: RefCell<Vec<String>>,
+    known_publishers: Cell<usize>,
+    /// Set by iceoryx2 when a connection to a publisher could not be established.
+    degraded: Arc<AtomicBool>,
+    health: RefCell<Health>,
 }
 
 impl std::fmt::Debug for PoseSubscriber {
@@ -610,10 +846,27 @@ impl std::fmt::Debug for PoseSubscriber {
     }
 }
 
+fn create_subscriber(
+    service: &PoseService,
+    name: &str,
+    degraded: &Arc<AtomicBool>,
+) -> Result<Subscriber<ipc::Service, PoseFix, ()>, ShmError> {
+    service
+        .subscriber_builder()
+        .buffer_size(SUBSCRIBER_BUFFER_SIZE)
+        .set_degradation_handler(flag_degradation(degraded))
+        .create()
+        .map_err(|source| ShmError::Subscriber {
+            name: name.to_owned(),
+            source,
+        })
+}
+
 impl PoseSubscriber {
-    /// Opens both services (creating them if the daemon is not up yet) and connects
-    /// ([`GroupSharing::Auto`]: shares with the daemon's group when the iceoryx2 root directory
-    /// says so).
+    /// Opens the daemon's services and connects ([`GroupSharing::Auto`]: shares with the
+    /// daemon's group when the iceoryx2 root directory says so). Fails with
+    /// [`ShmError::NotPublished`] if the daemon has not created them; use
+    /// [`PoseSubscriber::wait_for_daemon`] to wait for it.
     pub fn new(node: &Node<ipc::Service>, pose_service: &str) -> Result<PoseSubscriber, ShmError> {
         PoseSubscriber::with_sharing(node, pose_service, GroupSharing::Auto)
     }
@@ -626,10 +879,64 @@ impl PoseSubscriber {
         pose_service: &str,
         sharing: GroupSharing,
     ) -> Result<PoseSubscriber, ShmError> {
-        let name = pose_service.to_owned();
+        match PoseSubscriber::wait_for_daemon(node, pose_service, sharing, Some(Duration::ZERO))? {
+            Connect::Connected(s) => Ok(*s),
+            Connect::Timeout | Connect::Interrupted => Err(ShmError::NotPublished {
+                name: pose_service.to_owned(),
+            }),
+        }
+    }
+
+    /// Subscribes once the daemon has created its services, re-checking every
+    /// [`OPEN_RETRY`]; subscribers never create them, so they never own files the daemon must
+    /// read. "Permission denied" right after the daemon created them is the daemon still
+    /// handing them to the group: retried for [`PERMISSION_GRACE`] before it is reported.
+    pub fn wait_for_daemon(
+        node: &Node<ipc::Service>,
+        pose_service: &str,
+        sharing: GroupSharing,
+        timeout: Option<Duration>,
+    ) -> Result<Connect, ShmError> {
         let share = port_share(node, sharing)?;
-        let service = open_pose_service(node, pose_service)?;
-        let event = open_pose_event_service(node, pose_service)?;
+        let start = Instant::now();
+        let mut denied_since: Option<Instant> = None;
+        loop {
+            match try_open_existing(node, pose_service)? {
+                OpenAttempt::Open(service, event) => {
+                    return PoseSubscriber::connect(node, pose_service, share, service, event)
+                        .map(|s| Connect::Connected(Box::new(s)));
+                }
+                OpenAttempt::Missing => denied_since = None,
+                OpenAttempt::Denied(e) => {
+                    let since = *denied_since.get_or_insert_with(Instant::now);
+                    if since.elapsed() >= PERMISSION_GRACE {
+                        return Err(e);
+                    }
+                    tracing::debug!(service = pose_service, "service not readable yet; retrying");
+                    // the grace period outlasts a zero timeout: a denial is decided, not raced
+                    if let Err(_interrupt) = node.wait(OPEN_RETRY) {
+                        return Ok(Connect::Interrupted);
+                    }
+                    continue;
+                }
+            }
+            if timeout.is_some_and(|t| start.elapsed() >= t) {
+                return Ok(Connect::Timeout);
+            }
+            if let Err(_interrupt) = node.wait(OPEN_RETRY) {
+                return Ok(Connect::Interrupted);
+            }
+        }
+    }
+
+    fn connect(
+        node: &Node<ipc::Service>,
+        pose_service: &str,
+        share: Option<GroupShare>,
+        service: PoseService,
+        event: PoseEventService,
+    ) -> Result<PoseSubscriber, ShmError> {
+        let name = pose_service.to_owned();
         let mut ids = service_ids(node, &service, &event);
         share_files(&share, &ids)?;
         let listener = event
@@ -641,27 +948,30 @@ impl PoseSubscriber {
             })?;
         ids.push(listener.id().value().to_string());
         share_files(&share, &ids)?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(SUBSCRIBER_BUFFER_SIZE)
-            .create()
-            .map_err(|source| ShmError::Subscriber {
-                name: name.clone(),
-                source,
-            })?;
+        let degraded = Arc::new(AtomicBool::new(false));
+        let subscriber = create_subscriber(&service, &name, &degraded)?;
         ids.push(subscriber.id().value().to_string());
         share_files(&share, &ids)?;
         let known_publishers = service.dynamic_config().number_of_publishers();
+        let now = Instant::now();
         Ok(PoseSubscriber {
             name,
             service,
             _event: event,
             listener,
-            subscriber,
+            subscriber: RefCell::new(subscriber),
             signals: node.signal_handling_mode(),
             share,
-            ids,
-            known_publishers: std::cell::Cell::new(known_publishers),
+            ids: RefCell::new(ids),
+            known_publishers: Cell::new(known_publishers),
+            degraded,
+            health: RefCell::new(Health {
+                progress: now,
+                last_resubscribe: now,
+                last_share: now,
+                stall_after: STALL_TIMEOUT,
+                last_fix: None,
+            }),
         })
     }
 
@@ -670,12 +980,68 @@ impl PoseSubscriber {
         self.share.as_ref().map(GroupShare::gid)
     }
 
-    /// Shares connections we may have created to a publisher that appeared since last time.
-    fn reshare_on_new_publisher(&self) -> Result<(), ShmError> {
-        let now = self.service.dynamic_config().number_of_publishers();
-        if now != self.known_publishers.get() {
-            self.known_publishers.set(now);
-            share_files(&self.share, &self.ids)?;
+    /// After an iceoryx2 call that may have connected to publishers seen as `before`: shares
+    /// the connection files we created when the publisher set changed (or periodically).
+    fn share_if_changed(&self, before: usize) -> Result<(), ShmError> {
+        let mut h = self.health.borrow_mut();
+        if before != self.known_publishers.get() {
+            if before > self.known_publishers.get() {
+                h.progress = Instant::now();
+            }
+            self.known_publishers.set(before);
+        } else if h.last_share.elapsed() < SHARE_REFRESH {
+            return Ok(());
+        }
+        h.last_share = Instant::now();
+        drop(h);
+        share_files(&self.share, &self.ids.borrow())
+    }
+
+    /// Replaces our subscriber port (a new registration makes both sides retry their
+    /// connections), at most every [`RESUBSCRIBE_MIN_INTERVAL`].
+    fn resubscribe(&self, why: &str) -> Result<(), ShmError> {
+        {
+            let mut h = self.health.borrow_mut();
+            if h.last_resubscribe.elapsed() < RESUBSCRIBE_MIN_INTERVAL {
+                return Ok(());
+            }
+            let now = Instant::now();
+            h.last_resubscribe = now;
+            h.progress = now;
+        }
+        tracing::debug!(service = %self.name, why, "re-creating the subscriber port");
+        self.degraded.store(false, Ordering::Relaxed);
+        let fresh = create_subscriber(&self.service, &self.name, &self.degraded)?;
+        if let Some(id) = self.ids.borrow_mut().last_mut() {
+            *id = fresh.id().value().to_string(); // the subscriber's id is the last one
+        }
+        drop(self.subscriber.replace(fresh));
+        share_files(&self.share, &self.ids.borrow())?;
+        self.health.borrow_mut().last_share = Instant::now();
+        Ok(())
+    }
+
+    /// Heals a broken data path: a failed connection (after [`HEAL_DELAY`], so the peer has
+    /// shared its files), or a publisher that is there but nothing arrived for
+    /// [`STALL_TIMEOUT`].
+    fn heal(&self) -> Result<(), ShmError> {
+        let (since_resub, since_progress, stall_after) = {
+            let h = self.health.borrow();
+            (
+                h.last_resubscribe.elapsed(),
+                h.progress.elapsed(),
+                h.stall_after,
+            )
+        };
+        if self.degraded.load(Ordering::Relaxed) && since_resub >= HEAL_DELAY {
+            return self.resubscribe("a publisher connection failed");
+        }
+        if since_progress >= stall_after && self.publisher_count() > 0 {
+            {
+                let mut h = self.health.borrow_mut();
+                h.stall_after = (h.stall_after * 2).min(HEAL_BACKOFF_MAX);
+            }
+            return self.resubscribe("a publisher is there but no fix arrived");
         }
         Ok(())
     }
@@ -687,13 +1053,37 @@ impl PoseSubscriber {
 
     /// Next queued fix (oldest first), copied out of shared memory; `None` when the queue is empty.
     pub fn recv(&self) -> Result<Option<PoseFix>, ShmError> {
-        match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
-            Err(source) => Err(ShmError::Receive {
-                name: self.name.clone(),
-                source,
-            }),
+        loop {
+            let before = self.publisher_count();
+            let got = self
+                .subscriber
+                .borrow()
+                .receive()
+                .map(|s| s.map(|s| *s.payload()));
+            self.share_if_changed(before)?;
+            match got {
+                Ok(Some(fix)) => {
+                    let mut h = self.health.borrow_mut();
+                    h.progress = Instant::now();
+                    h.stall_after = STALL_TIMEOUT;
+                    if h.last_fix == Some(fix) {
+                        continue; // the repeat a reconnection delivered
+                    }
+                    h.last_fix = Some(fix);
+                    return Ok(Some(fix));
+                }
+                Ok(None) => return Ok(None),
+                Err(ReceiveError::ConnectionFailure(e)) => {
+                    self.resubscribe(&format!("receive: {e:?}"))?;
+                    return Ok(None);
+                }
+                Err(source) => {
+                    return Err(ShmError::Receive {
+                        name: self.name.clone(),
+                        source,
+                    });
+                }
+            }
         }
     }
 
@@ -748,6 +1138,10 @@ impl PoseSubscriber {
                     d - now
                 }
             };
+            // Events wake us at once; the bounded sleep is the safety net for a lost wake-up
+            // (a notifier that could not reach our listener, e.g. while another user's files
+            // were still being shared): samples are then found by the next check.
+            let remaining = remaining.min(RECHECK_INTERVAL);
             let mut gone = false;
             let mut listen_err = None;
             let result = waitset
@@ -791,13 +1185,17 @@ impl PoseSubscriber {
     }
 
     fn has_samples(&self) -> Result<bool, ShmError> {
-        self.reshare_on_new_publisher()?;
-        self.subscriber
-            .has_samples()
-            .map_err(|source| ShmError::Connections {
-                name: self.name.clone(),
-                source,
-            })
+        self.heal()?;
+        let before = self.publisher_count();
+        let r = self.subscriber.borrow().has_samples();
+        self.share_if_changed(before)?;
+        match r {
+            Ok(b) => Ok(b),
+            Err(e) => {
+                self.resubscribe(&format!("has_samples: {e:?}"))?;
+                Ok(false)
+            }
+        }
     }
 }
 

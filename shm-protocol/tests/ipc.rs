@@ -120,7 +120,16 @@ fn child_subscriber(args: &[String]) -> ExitCode {
         SignalHandlingMode::HandleTerminationRequests,
     )
     .unwrap();
-    let sub = PoseSubscriber::new(&node, service).unwrap();
+    let connect = PoseSubscriber::wait_for_daemon(
+        &node,
+        service,
+        shm_protocol::GroupSharing::Auto,
+        Some(Duration::from_secs(30)),
+    )
+    .unwrap();
+    let shm_protocol::Connect::Connected(sub) = connect else {
+        panic!("no publisher created {service:?}: {connect:?}");
+    };
     let mut got = 0;
     loop {
         while got < count {
@@ -371,12 +380,22 @@ fn guards() -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let service = unique_service("guards");
 
-    let sub = PoseSubscriber::new(&node, &service).map_err(|e| e.to_string())?;
-    if sub.publisher_count() != 0 {
-        return Err("publisher count should be 0 before any daemon".into());
+    // subscribers never create the service: without a daemon they are told so, or wait
+    match PoseSubscriber::new(&node, &service) {
+        Err(e @ ShmError::NotPublished { .. }) => {
+            if !e.to_string().contains(&service) {
+                return Err(format!("error should name the service: {e}"));
+            }
+        }
+        other => return Err(format!("expected NotPublished, got {other:?}")),
     }
-    match sub.wait(Some(Duration::from_millis(200))) {
-        Ok(WaitOutcome::Timeout) => {}
+    match PoseSubscriber::wait_for_daemon(
+        &node,
+        &service,
+        shm_protocol::GroupSharing::Auto,
+        Some(Duration::from_millis(300)),
+    ) {
+        Ok(shm_protocol::Connect::Timeout) => {}
         other => return Err(format!("expected Timeout, got {other:?}")),
     }
 

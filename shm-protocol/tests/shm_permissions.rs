@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use shm_protocol::iceoryx2::config::Config;
 use shm_protocol::iceoryx2::prelude::*;
 use shm_protocol::{
-    FixReason, FixStatus, GroupSharing, PosePublisher, PoseSubscriber, WaitOutcome,
+    Connect, FixReason, FixStatus, GroupSharing, PosePublisher, PoseSubscriber, WaitOutcome,
     create_node_with,
 };
 
@@ -132,7 +132,23 @@ fn child_subscriber(args: &[String]) -> ExitCode {
             &cfg,
             GroupSharing::Auto,
         )?;
-        let sub = PoseSubscriber::new(&node, service)?;
+        // subscribers never create the service: say so, then wait for the daemon to
+        let connect =
+            |t| PoseSubscriber::wait_for_daemon(&node, service, GroupSharing::Auto, Some(t));
+        let sub = match connect(Duration::ZERO)? {
+            Connect::Connected(sub) => *sub,
+            _ => {
+                println!("WAITING");
+                std::io::stdout().flush().unwrap();
+                match connect(CHILD_TIMEOUT)? {
+                    Connect::Connected(sub) => *sub,
+                    other => {
+                        println!("ERROR: no daemon created the service: {other:?}");
+                        std::process::exit(3)
+                    }
+                }
+            }
+        };
         println!("SUBSCRIBED {:?}", sub.shared_gid());
         let mut got = 0;
         loop {
@@ -452,8 +468,8 @@ fn member_receives_outsider_refused() -> Result<(), String> {
     }
 }
 
-/// The subscriber starts first (it creates the services); the daemon joins later and the
-/// subscriber gets its fixes: files the member created must be usable by the daemon.
+/// The subscriber starts first: it does not create the services but waits; the daemon
+/// creates them later and the subscriber connects and gets its fixes.
 fn member_first_then_daemon() -> Result<(), String> {
     let world = World::new("b", true);
     let service = "wifiloc-perm-test/pose";
@@ -461,8 +477,12 @@ fn member_first_then_daemon() -> Result<(), String> {
     sargs.push("3");
     let mut member = Proc::spawn("member", MEMBER, "--child-subscriber", &sargs);
     let first = member.line()?;
-    if !first.starts_with("SUBSCRIBED") {
-        return Err(format!("member: {first}"));
+    if first != "WAITING" {
+        return Err(format!("member should wait for the daemon: {first}"));
+    }
+    let services = StdPath::new(&world.root).join("services");
+    if std::fs::read_dir(&services).is_ok_and(|mut d| d.next().is_some()) {
+        return Err("the waiting member must not create the service".into());
     }
     let gid = GID_SHARED.to_string();
     let mut args = world.args(service);
@@ -471,6 +491,10 @@ fn member_first_then_daemon() -> Result<(), String> {
     let ready = publisher.line()?;
     if !ready.starts_with("READY") {
         return Err(format!("publisher: {ready}"));
+    }
+    let subscribed = member.line()?;
+    if !subscribed.starts_with("SUBSCRIBED") {
+        return Err(format!("member: {subscribed}"));
     }
     for _ in 0..3 {
         let line = member.line()?;
@@ -481,6 +505,69 @@ fn member_first_then_daemon() -> Result<(), String> {
         c => return Err(format!("member exited with {c}")),
     }
     world.check_no_world_access()?;
+    match publisher.wait_exit()? {
+        0 => Ok(()),
+        c => Err(format!("publisher exited with {c}")),
+    }
+}
+
+/// The sharing window, made long on purpose: while the member connects, every connection
+/// file (whichever side created it) is kept unreadable for the group, as right after
+/// iceoryx2 created it and before its owner's chmod. The first connection attempts fail and
+/// iceoryx2 alone retries only when the port lists change: both sides must heal their data
+/// path once the files are shared, and the member must receive fixes.
+fn member_heals_after_late_share() -> Result<(), String> {
+    let world = World::new("d", true);
+    let service = "wifiloc-perm-test/pose";
+    let gid = GID_SHARED.to_string();
+    let mut args = world.args(service);
+    args.push(&gid);
+    let mut publisher = Proc::spawn("publisher", DAEMON, "--child-publisher", &args);
+    let ready = publisher.line()?;
+    if ready != format!("READY Some({GID_SHARED})") {
+        return Err(format!("publisher: {ready}"));
+    }
+    let mut sargs = world.args(service);
+    sargs.push("3");
+    let mut member = Proc::spawn("member", MEMBER, "--child-subscriber", &sargs);
+    let t0 = Instant::now();
+    let mut hidden = std::collections::BTreeMap::new();
+    while t0.elapsed() < Duration::from_millis(1500) {
+        for (p, md) in world.files() {
+            let mode = md.mode() & 0o7777;
+            if p.to_string_lossy().ends_with(".connection") && mode & 0o070 != 0 {
+                // a file vanishing meanwhile is fine
+                let _ =
+                    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode & !0o070));
+                hidden.insert(p, mode);
+            }
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    if hidden.is_empty() {
+        return Err("no connection file appeared while the member connected".into());
+    }
+    // now share them, as their owners would have (and later do on their own)
+    for (p, mode) in &hidden {
+        let _ = std::fs::set_permissions(p, std::fs::Permissions::from_mode(*mode));
+    }
+    let first = member.line()?;
+    if !first.starts_with("SUBSCRIBED") {
+        return Err(format!("member: {first}"));
+    }
+    for _ in 0..3 {
+        let line = member.line()?;
+        check_fix_line(&line)?;
+    }
+    println!(
+        "  member received after {:.1?} ({} connection file(s) hidden for 1.5 s)",
+        t0.elapsed(),
+        hidden.len()
+    );
+    match member.wait_exit()? {
+        0 => {}
+        c => return Err(format!("member exited with {c}")),
+    }
     match publisher.wait_exit()? {
         0 => Ok(()),
         c => Err(format!("publisher exited with {c}")),
@@ -552,12 +639,16 @@ fn main() -> ExitCode {
         std::process::exit(2);
     });
     let filter = args.iter().skip(1).find(|a| !a.starts_with('-')).cloned();
-    let tests: [(&str, TestFn); 3] = [
+    let tests: [(&str, TestFn); 4] = [
         (
             "member_receives_outsider_refused",
             member_receives_outsider_refused,
         ),
         ("member_first_then_daemon", member_first_then_daemon),
+        (
+            "member_heals_after_late_share",
+            member_heals_after_late_share,
+        ),
         ("without_sharing_member_fails", without_sharing_member_fails),
     ];
     let mut failed = 0;

@@ -9,7 +9,8 @@ use std::time::Duration;
 use anyhow::Context;
 use shm_protocol::iceoryx2::prelude::{LogLevel, SignalHandlingMode, set_log_level_from_env_or};
 use shm_protocol::{
-    GroupSharing, POSE_SERVICE_NAME, PoseFix, PoseSubscriber, WaitOutcome, create_node_with,
+    Connect, GroupSharing, POSE_SERVICE_NAME, PoseFix, PoseSubscriber, WaitOutcome,
+    create_node_with,
 };
 
 /// Arguments of `wifiloc watch`.
@@ -53,9 +54,38 @@ pub fn run(args: WatchArgs) -> anyhow::Result<ExitCode> {
         sharing,
     )
     .context("cannot start the iceoryx2 node for `wifiloc watch`")?;
-    let sub = PoseSubscriber::with_sharing(&node, &args.service, sharing)
-        .with_context(|| format!("cannot subscribe to pose service {:?}", args.service))?;
-    if sub.publisher_count() == 0 {
+    // Only the daemon creates the pose service; until it has, wait for it (counted against
+    // --timeout, interrupted by Ctrl-C).
+    let started = std::time::Instant::now();
+    let connect = |t: Option<Duration>| {
+        PoseSubscriber::wait_for_daemon(&node, &args.service, sharing, t)
+            .with_context(|| format!("cannot subscribe to pose service {:?}", args.service))
+    };
+    let mut said_waiting = false;
+    let sub = match connect(Some(Duration::ZERO))? {
+        Connect::Connected(sub) => *sub,
+        Connect::Interrupted => return Ok(ExitCode::SUCCESS),
+        Connect::Timeout => {
+            said_waiting = true;
+            eprintln!(
+                "wifiloc watch: no daemon publishes on {:?} yet; waiting",
+                args.service
+            );
+            match connect(timeout)? {
+                Connect::Connected(sub) => *sub,
+                Connect::Interrupted => return Ok(ExitCode::SUCCESS),
+                Connect::Timeout => {
+                    eprintln!(
+                        "wifiloc watch: no fix on {:?} within {:.1} s (no daemon has created the service)",
+                        args.service,
+                        started.elapsed().as_secs_f64()
+                    );
+                    return Ok(ExitCode::from(2));
+                }
+            }
+        }
+    };
+    if sub.publisher_count() == 0 && !said_waiting {
         eprintln!(
             "wifiloc watch: no daemon publishes on {:?} yet; waiting",
             args.service
