@@ -7,9 +7,13 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader, Read, Write};
+mod common;
+
+use common::{CHILD_TIMEOUT, Proc, TestFn};
+
+use std::io::{Read, Write};
 use std::path::PathBuf;
-use std::process::{Child, Command, ExitCode, Stdio};
+use std::process::{Command, ExitCode, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -23,7 +27,6 @@ use shm_protocol::{
 /// may wait on cargo's lock for a while on a busy machine).
 static EXAMPLE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
 
-const CHILD_TIMEOUT: Duration = Duration::from_secs(30);
 const RUN_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// A fix whose every field depends on `seq`, so the receiver can check the whole payload.
@@ -161,81 +164,6 @@ fn child_subscriber(args: &[String]) -> ExitCode {
 }
 
 // ---------------------------------------------------------------- driver
-
-struct Proc {
-    name: &'static str,
-    child: Child,
-    lines: mpsc::Receiver<String>,
-}
-
-impl Proc {
-    fn spawn(name: &'static str, mut cmd: Command) -> Proc {
-        let mut child = cmd
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        Proc {
-            name,
-            child,
-            lines: rx,
-        }
-    }
-
-    fn line(&self) -> Result<String, String> {
-        self.lines.recv_timeout(CHILD_TIMEOUT).map_err(|e| {
-            format!(
-                "{}: no output line within {CHILD_TIMEOUT:?} ({e})",
-                self.name
-            )
-        })
-    }
-
-    fn close_stdin(&mut self) {
-        drop(self.child.stdin.take());
-    }
-
-    /// Waits for exit with a watchdog; a hung child is killed and reported.
-    fn finish(mut self) -> Result<(), String> {
-        self.close_stdin();
-        let t0 = Instant::now();
-        loop {
-            if let Some(status) = self.child.try_wait().map_err(|e| e.to_string())? {
-                return if status.success() {
-                    Ok(())
-                } else {
-                    Err(format!("{} exited with {status}", self.name))
-                };
-            }
-            if t0.elapsed() > CHILD_TIMEOUT {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                return Err(format!("{} hung; killed by watchdog", self.name));
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
 
 fn unique_service(test: &str) -> String {
     let nanos = std::time::SystemTime::now()
@@ -428,9 +356,6 @@ fn guards() -> Result<(), String> {
     Ok(())
 }
 
-/// One driver-side test case.
-type TestFn = fn() -> Result<(), String>;
-
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     set_log_level_from_env_or(LogLevel::Error);
@@ -469,26 +394,5 @@ fn main() -> ExitCode {
         ),
         ("guards", guards),
     ];
-    let mut failed = 0;
-    let mut ran = 0;
-    for (name, test) in tests {
-        if filter.as_deref().is_some_and(|f| !name.contains(f)) {
-            continue;
-        }
-        ran += 1;
-        let t0 = Instant::now();
-        match test() {
-            Ok(()) => println!("test {name} ... ok ({:.0?})", t0.elapsed()),
-            Err(e) => {
-                failed += 1;
-                println!("test {name} ... FAILED\n  {e}");
-            }
-        }
-    }
-    println!("ipc: {ran} run, {failed} failed");
-    if failed == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    }
+    common::run_cases("ipc", filter.as_deref(), &tests)
 }

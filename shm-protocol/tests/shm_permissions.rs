@@ -8,11 +8,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader, Read, Write};
+mod common;
+
+use common::{CHILD_TIMEOUT, Proc, TestFn};
+
+use std::io::{Read, Write};
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::os::unix::process::CommandExt;
 use std::path::{Path as StdPath, PathBuf};
-use std::process::{Child, Command, ExitCode, Stdio};
+use std::process::{Command, ExitCode};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -23,7 +27,6 @@ use shm_protocol::{
     create_node_with,
 };
 
-const CHILD_TIMEOUT: Duration = Duration::from_secs(30);
 const RUN_TIMEOUT: Duration = Duration::from_secs(150);
 
 /// The shared group (the role of `wifiloc`).
@@ -178,87 +181,23 @@ fn child_subscriber(args: &[String]) -> ExitCode {
     }
 }
 
-struct Proc {
-    name: &'static str,
-    child: Child,
-    lines: mpsc::Receiver<String>,
-}
-
-impl Proc {
-    fn spawn(name: &'static str, who: Identity, role: &str, args: &[&str]) -> Proc {
-        let mut cmd = Command::new(std::env::current_exe().unwrap());
-        cmd.arg(role).args(args);
-        // SAFETY: only async-signal-safe libc calls between fork and exec.
-        unsafe {
-            cmd.pre_exec(move || {
-                if libc::setgroups(who.groups.len(), who.groups.as_ptr()) != 0
-                    || libc::setgid(who.gid) != 0
-                    || libc::setuid(who.uid) != 0
-                {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
-            });
-        }
-        let mut child = cmd
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if tx.send(line).is_err() {
-                    break;
-                }
+/// Spawns this binary in `role` as `who`.
+fn spawn_as(name: &'static str, who: Identity, role: &str, args: &[&str]) -> Proc {
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.arg(role).args(args);
+    // SAFETY: only async-signal-safe libc calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::setgroups(who.groups.len(), who.groups.as_ptr()) != 0
+                || libc::setgid(who.gid) != 0
+                || libc::setuid(who.uid) != 0
+            {
+                return Err(std::io::Error::last_os_error());
             }
+            Ok(())
         });
-        Proc {
-            name,
-            child,
-            lines: rx,
-        }
     }
-
-    fn line(&self) -> Result<String, String> {
-        self.lines.recv_timeout(CHILD_TIMEOUT).map_err(|e| {
-            format!(
-                "{}: no output line within {CHILD_TIMEOUT:?} ({e})",
-                self.name
-            )
-        })
-    }
-
-    /// Waits for exit with a watchdog; returns the exit code (a hung child is killed: error).
-    fn wait_exit(&mut self) -> Result<i32, String> {
-        drop(self.child.stdin.take());
-        let t0 = Instant::now();
-        loop {
-            if let Some(status) = self.child.try_wait().map_err(|e| e.to_string())? {
-                return status
-                    .code()
-                    .ok_or_else(|| format!("{} killed by a signal: {status}", self.name));
-            }
-            if t0.elapsed() > CHILD_TIMEOUT {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                return Err(format!("{} hung; killed by watchdog", self.name));
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
+    Proc::spawn(name, cmd)
 }
 
 /// One run's private iceoryx2 world, laid out like `wifiloc.tmpfiles` does for /tmp/iceoryx2:
@@ -425,20 +364,20 @@ fn member_receives_outsider_refused() -> Result<(), String> {
     let gid = GID_SHARED.to_string();
     let mut args = world.args(service);
     args.push(&gid);
-    let mut publisher = Proc::spawn("publisher", DAEMON, "--child-publisher", &args);
+    let mut publisher = spawn_as("publisher", DAEMON, "--child-publisher", &args);
     let ready = publisher.line()?;
     if ready != format!("READY Some({GID_SHARED})") {
         return Err(format!("publisher: {ready}"));
     }
     let mut sargs = world.args(service);
     sargs.push("3");
-    let mut member = Proc::spawn("member", MEMBER, "--child-subscriber", &sargs);
+    let mut member = spawn_as("member", MEMBER, "--child-subscriber", &sargs);
     expect_fixes(&member, 3)?;
     match member.wait_exit()? {
         0 => {}
         c => return Err(format!("member exited with {c}")),
     }
-    let mut outsider = Proc::spawn("outsider", OUTSIDER, "--child-subscriber", &sargs);
+    let mut outsider = spawn_as("outsider", OUTSIDER, "--child-subscriber", &sargs);
     let line = outsider.line()?;
     let code = outsider.wait_exit()?;
     if code != 1 || !line.starts_with("ERROR: ") || !line.contains("not allowed to subscribe") {
@@ -475,7 +414,7 @@ fn member_first_then_daemon() -> Result<(), String> {
     let service = "wifiloc-perm-test/pose";
     let mut sargs = world.args(service);
     sargs.push("3");
-    let mut member = Proc::spawn("member", MEMBER, "--child-subscriber", &sargs);
+    let mut member = spawn_as("member", MEMBER, "--child-subscriber", &sargs);
     let first = member.line()?;
     if first != "WAITING" {
         return Err(format!("member should wait for the daemon: {first}"));
@@ -487,7 +426,7 @@ fn member_first_then_daemon() -> Result<(), String> {
     let gid = GID_SHARED.to_string();
     let mut args = world.args(service);
     args.push(&gid);
-    let mut publisher = Proc::spawn("publisher", DAEMON, "--child-publisher", &args);
+    let mut publisher = spawn_as("publisher", DAEMON, "--child-publisher", &args);
     let ready = publisher.line()?;
     if !ready.starts_with("READY") {
         return Err(format!("publisher: {ready}"));
@@ -522,14 +461,14 @@ fn member_heals_after_late_share() -> Result<(), String> {
     let gid = GID_SHARED.to_string();
     let mut args = world.args(service);
     args.push(&gid);
-    let mut publisher = Proc::spawn("publisher", DAEMON, "--child-publisher", &args);
+    let mut publisher = spawn_as("publisher", DAEMON, "--child-publisher", &args);
     let ready = publisher.line()?;
     if ready != format!("READY Some({GID_SHARED})") {
         return Err(format!("publisher: {ready}"));
     }
     let mut sargs = world.args(service);
     sargs.push("3");
-    let mut member = Proc::spawn("member", MEMBER, "--child-subscriber", &sargs);
+    let mut member = spawn_as("member", MEMBER, "--child-subscriber", &sargs);
     let t0 = Instant::now();
     let mut hidden = std::collections::BTreeMap::new();
     while t0.elapsed() < Duration::from_millis(1500) {
@@ -581,14 +520,14 @@ fn without_sharing_member_fails() -> Result<(), String> {
     let service = "wifiloc-perm-test/pose";
     let mut args = world.args(service);
     args.push("off");
-    let mut publisher = Proc::spawn("publisher", DAEMON, "--child-publisher", &args);
+    let mut publisher = spawn_as("publisher", DAEMON, "--child-publisher", &args);
     let ready = publisher.line()?;
     if ready != "READY None" {
         return Err(format!("publisher: {ready}"));
     }
     let mut sargs = world.args(service);
     sargs.push("1");
-    let mut member = Proc::spawn("member", MEMBER, "--child-subscriber", &sargs);
+    let mut member = spawn_as("member", MEMBER, "--child-subscriber", &sargs);
     let line = member.line()?;
     let code = member.wait_exit()?;
     if code == 0 || !line.starts_with("ERROR: ") {
@@ -602,8 +541,6 @@ fn without_sharing_member_fails() -> Result<(), String> {
         c => Err(format!("publisher exited with {c}")),
     }
 }
-
-type TestFn = fn() -> Result<(), String>;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
@@ -651,26 +588,5 @@ fn main() -> ExitCode {
         ),
         ("without_sharing_member_fails", without_sharing_member_fails),
     ];
-    let mut failed = 0;
-    let mut ran = 0;
-    for (name, test) in tests {
-        if filter.as_deref().is_some_and(|f| !name.contains(f)) {
-            continue;
-        }
-        ran += 1;
-        let t0 = Instant::now();
-        match test() {
-            Ok(()) => println!("test {name} ... ok ({:.0?})", t0.elapsed()),
-            Err(e) => {
-                failed += 1;
-                println!("test {name} ... FAILED\n  {e}");
-            }
-        }
-    }
-    println!("shm_permissions: {ran} run, {failed} failed");
-    if failed == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    }
+    common::run_cases("shm_permissions", filter.as_deref(), &tests)
 }
